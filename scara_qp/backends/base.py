@@ -1,0 +1,118 @@
+"""The backend protocol: a Solution value, statuses, option declarations, and the spec parser."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import BackendError
+from ..problem import QP
+
+
+class Status(str, Enum):
+    """What a backend says of one solve."""
+
+    SOLVED = "solved"
+    INACCURATE = "inaccurate"  # returned, but the solver itself flags low accuracy
+    INFEASIBLE = "infeasible"  # primal (or dual) infeasibility detected
+    MAX_ITER = "max_iter"  # iteration or time limit reached
+    FAILED = "failed"  # numerical failure, an exception, or a non-finite answer
+    TRACKING = "tracking"  # the rnn in tracking mode: its state after dt, not a converged answer
+
+
+@dataclass(frozen=True)
+class Solution:
+    """One solve's answer. x (n,) [rad/s]; z (m,) >= 0 duals of G x <= h; z_box (n,) box duals
+    signed z_ub - z_lb, so that H x + f + G^T z + z_box = 0 at optimum; solver_time [s] is the
+    solver's own reported time (None when it reports none). Wall time is measured by the caller."""
+
+    x: np.ndarray
+    z: np.ndarray
+    z_box: np.ndarray
+    status: Status
+    iterations: int = 0
+    solver_time: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        """A usable answer: solved (or tracking) and finite."""
+        return self.status in (Status.SOLVED, Status.TRACKING) and bool(np.isfinite(self.x).all())
+
+
+def failed(qp: QP, status: Status = Status.FAILED, iterations: int = 0) -> Solution:
+    """A Solution that carries no usable answer (x = 0, zero duals)."""
+    return Solution(np.zeros(qp.n), np.zeros(qp.m), np.zeros(qp.n), status, iterations)
+
+
+@dataclass(frozen=True)
+class Option:
+    """A backend option: its type (float, int, bool or str), default and one-line doc."""
+
+    kind: type
+    default: Any
+    doc: str
+
+    def parse(self, text: str, backend: str, key: str) -> Any:
+        if self.kind is bool:
+            if text.lower() in ("true", "1", "yes"):
+                return True
+            if text.lower() in ("false", "0", "no"):
+                return False
+            raise BackendError(f"{backend}: option {key} must be true or false, got {text!r}")
+        try:
+            value = self.kind(float(text)) if self.kind is int else self.kind(text)
+        except ValueError:
+            raise BackendError(
+                f"{backend}: option {key} must be {self.kind.__name__}, got {text!r}"
+            ) from None
+        if self.kind in (int, float) and not np.isfinite(value):
+            raise BackendError(f"{backend}: option {key} must be finite, got {text!r}")
+        return value
+
+
+# The settings profiles of the harness: one accuracy knob that every backend translates.
+PROFILES = {"default": None, "high": 1e-9, "low": 1e-3}
+EPS = Option(float, None, "absolute and relative tolerance (None: the solver's default)")
+WARM = Option(bool, True, "warm start each step from the previous solution")
+
+
+class Backend:
+    """A QP solver behind one method. Created once per run; may keep state between steps.
+
+    Subclasses set `name`, `options` and `exact` (an exact solver returns the QP's minimiser to
+    its tolerance), and implement `solve`. Options arrive validated as keyword arguments.
+    """
+
+    name: ClassVar[str]
+    options: ClassVar[dict[str, Option]] = {}
+    exact: ClassVar[bool] = True
+    package: ClassVar[str | None] = None  # the Python distribution it needs, for versions/errors
+
+    def __init__(self, **options: Any) -> None:
+        self.settings = {k: o.default for k, o in self.options.items()} | options
+
+    @property
+    def spec(self) -> str:
+        """The canonical spec string of this backend and its options."""
+        given = {k: v for k, v in self.settings.items() if v != self.options[k].default}
+        return self.name + (":" + ",".join(f"{k}={v}" for k, v in given.items()) if given else "")
+
+    def solve(self, qp: QP) -> Solution:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget state kept between steps (workspaces, warm starts); the default keeps none."""
+
+
+def timed_solve(backend: Backend, qp: QP) -> tuple[Solution, int]:
+    """backend.solve(qp) and its wall time [ns]; an exception becomes a FAILED solution."""
+    start = time.perf_counter_ns()
+    try:
+        sol = backend.solve(qp)
+    except Exception:  # a solver that raises is data, not a crash: the simulator falls back
+        sol = failed(qp)
+    return sol, time.perf_counter_ns() - start

@@ -1,0 +1,337 @@
+"""Scenarios: the TOML schema, presets shipped with the package, overrides, and validation."""
+
+from __future__ import annotations
+
+import copy
+import re
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import schema as s
+from .errors import ConfigError
+from .kinematics import Arms
+from .trajectory import KINDS, Trajectories, from_specs
+
+MODELS = ("points", "closest", "capsules")
+
+
+def _passthrough(v: Any, src: str, field: str) -> Any:
+    return v  # nested tables are validated by their own schema below
+
+
+SAFETY = {
+    "model": (s.choice(*MODELS), "points"),
+    "d0": (s.number(positive=True), s.REQUIRED),
+    "gain": (s.number(positive=True), 10.0),
+    "link_radius": (s.number(nonneg=True), 0.0),
+    "allow_unsafe_start": (s.boolean, False),
+    "cull": (s.boolean, True),
+}
+CONTROL = {
+    "feedback_gain": (s.number(nonneg=True), 5.0),
+    "regularization": (s.number(nonneg=True), 1e-3),
+    "qdot_max": (s.number_or_vector(positive=True), 3.0),
+}
+ROBOT = {
+    "base": (s.vector(2), s.REQUIRED),
+    "links": (s.vector(2, positive=True), s.REQUIRED),
+    "q0": (s.vector(2), None),
+    "elbow": (s.choice("positive", "negative"), "positive"),
+    "trajectory": (_passthrough, s.REQUIRED),
+}
+TRAJECTORY = {
+    "circle": {
+        "center": (s.vector(2), s.REQUIRED),
+        "radius": (s.number(positive=True), s.REQUIRED),
+        "period": (s.number(positive=True), s.REQUIRED),
+        "phase": (s.number(), 0.0),
+        "direction": (s.choice("ccw", "cw"), "ccw"),
+    },
+    "line": {
+        "start": (s.vector(2), s.REQUIRED),
+        "end": (s.vector(2), s.REQUIRED),
+        "period": (s.number(positive=True), s.REQUIRED),
+    },
+    "hold": {"point": (s.vector(2), s.REQUIRED)},
+}
+TOP = {
+    "name": (s.text, None),
+    "description": (s.text, ""),
+    "dt": (s.number(positive=True), s.REQUIRED),
+    "duration": (s.number(positive=True), s.REQUIRED),
+    "safety": (_passthrough, s.REQUIRED),
+    "control": (_passthrough, {}),
+    "robots": (_passthrough, s.REQUIRED),
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. `raw` is the validated table (defaults filled in) it was built from.
+
+    qdot_max (2N,) [rad/s]; q0 (N, 2) [rad]; dt, duration [s]; d0, link_radius [m].
+    """
+
+    name: str
+    description: str
+    dt: float
+    duration: float
+    model: str
+    d0: float
+    gain: float
+    link_radius: float
+    cull: bool
+    feedback_gain: float
+    regularization: float
+    qdot_max: np.ndarray
+    arms: Arms
+    trajectories: Trajectories
+    q0: np.ndarray
+    raw: dict[str, Any]
+
+    @property
+    def n_robots(self) -> int:
+        return self.arms.n
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    def to_toml(self) -> str:
+        """The scenario as TOML text that loads back to the same scenario."""
+        return to_toml(self.raw)
+
+
+def _trajectory(raw: Any, src: str, prefix: str) -> dict[str, Any]:
+    if not isinstance(raw, dict):
+        raise ConfigError(src, prefix, f"must be a table, got {raw!r}")
+    kind = raw.get("kind")
+    if kind not in KINDS:
+        raise ConfigError(src, f"{prefix}.kind", f"must be one of {', '.join(KINDS)}, got {kind!r}")
+    fields = {"kind": (s.text, s.REQUIRED), **TRAJECTORY[kind]}
+    return s.table(raw, fields, src, prefix)
+
+
+def _joint_limits(value: float | list[float], n: int, src: str) -> np.ndarray:
+    """qdot_max as (2N,) [rad/s]: a number, one per joint (2), or one per joint of each robot (2N)."""
+    v = np.atleast_1d(np.asarray(value, dtype=float))
+    if v.size in (1, 2 * n):
+        return np.broadcast_to(v, (2 * n,)).copy()
+    if v.size == 2:
+        return np.tile(v, n)
+    raise ConfigError(
+        src,
+        "control.qdot_max",
+        f"must be a number, 2 numbers (per joint) or {2 * n} numbers (per joint of each robot), "
+        f"got {v.size} numbers",
+    )
+
+
+def validate(raw: dict[str, Any], src: str) -> Scenario:
+    """Check every field of a scenario table and build the Scenario; raises ConfigError."""
+    top = s.table(raw, TOP, src, "")
+    safety = s.table(top["safety"], SAFETY, src, "safety")
+    control = s.table(top["control"], CONTROL, src, "control")
+    if not isinstance(top["robots"], list) or not top["robots"]:
+        raise ConfigError(src, "robots", "must be a non-empty array of tables [[robots]]")
+    robots = []
+    for i, r in enumerate(top["robots"]):
+        robot = s.table(r, ROBOT, src, f"robots[{i}]")
+        robot["trajectory"] = _trajectory(robot["trajectory"], src, f"robots[{i}].trajectory")
+        robots.append(robot)
+    n = len(robots)
+    top.update(safety=safety, control=control, robots=robots)
+    if top["name"] is None:
+        top["name"] = Path(src).stem
+
+    arms = Arms(np.array([r["base"] for r in robots]), np.array([r["links"] for r in robots]))
+    _check_distinct_bases(arms, src)
+    traj = from_specs([r["trajectory"] for r in robots])
+    _check_reachable(arms, traj, top["duration"], src)
+    elbow = np.array([1.0 if r["elbow"] == "positive" else -1.0 for r in robots])
+    q0 = arms.inverse(traj(0.0)[0], elbow)
+    for i, r in enumerate(robots):
+        if r["q0"] is not None:
+            q0[i] = r["q0"]
+    scenario = Scenario(
+        name=top["name"],
+        description=top["description"],
+        dt=top["dt"],
+        duration=top["duration"],
+        model=safety["model"],
+        d0=safety["d0"],
+        gain=safety["gain"],
+        link_radius=safety["link_radius"],
+        cull=safety["cull"],
+        feedback_gain=control["feedback_gain"],
+        regularization=control["regularization"],
+        qdot_max=_joint_limits(control["qdot_max"], n, src),
+        arms=arms,
+        trajectories=traj,
+        q0=q0,
+        raw=top,
+    )
+    if not safety["allow_unsafe_start"]:
+        _check_safe_start(scenario, src)
+    return scenario
+
+
+def _check_distinct_bases(arms: Arms, src: str) -> None:
+    d = np.linalg.norm(arms.bases[:, None] - arms.bases[None], axis=-1)
+    i, j = np.nonzero(np.triu(d < 1e-9, k=1))
+    if i.size:
+        raise ConfigError(
+            src, f"robots[{j[0]}].base", f"duplicates the base of robots[{i[0]}]: {arms.bases[i[0]]}"
+        )
+
+
+def _check_reachable(arms: Arms, traj: Trajectories, duration: float, src: str) -> None:
+    """Every r_d(t) for t in [0, duration] must lie in its robot's annulus [|l1 - l2|, l1 + l2]."""
+    circle_periods = 2 * np.pi / np.maximum(np.abs(traj.omega), 1e-12)
+    periods = np.where(traj.radius > 0, circle_periods, traj.line_period)
+    t = np.linspace(0.0, min(duration, float(periods.max())), 4001)
+    dist = np.linalg.norm(traj(t)[0] - arms.bases, axis=-1)
+    tol = 1e-9
+    bad = (dist > arms.reach + tol) | (dist < arms.inner_reach - tol)
+    if bad.any():
+        k, i = np.argwhere(bad)[0]
+        raise ConfigError(
+            src,
+            f"robots[{i}].trajectory",
+            f"leaves the reachable annulus [{arms.inner_reach[i]:.4g}, {arms.reach[i]:.4g}] m of "
+            f"robots[{i}] at t = {t[k]:.4g} s (distance from base {dist[k, i]:.4g} m)",
+        )
+
+
+def _check_safe_start(scenario: Scenario, src: str) -> None:
+    from .clearance import guarded_distance  # clearance imports Scenario: import here
+
+    dist, i, j = guarded_distance(scenario, scenario.q0)
+    if dist < scenario.d0:
+        raise ConfigError(
+            src,
+            "robots",
+            f"robots[{i}] and robots[{j}] start {dist:.4g} m apart, closer than safety.d0 = "
+            f"{scenario.d0:g} m ({scenario.model} model); set [safety] allow_unsafe_start = true "
+            "to run it anyway",
+        )
+
+
+# ---- loading ---------------------------------------------------------------------------------
+
+GENERATED = re.compile(r"^(line|grid)-(\d+)$")
+
+
+def preset_names() -> list[str]:
+    """Names of the presets shipped in scara_qp/presets (generated families excluded)."""
+    files = resources.files("scara_qp") / "presets"
+    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def read(spec: str) -> tuple[dict[str, Any], str]:
+    """The raw table and its source name for a TOML path, a preset name, or line-N / grid-N."""
+    path = Path(spec)
+    if spec.endswith(".toml") or path.exists():
+        if not path.is_file():
+            raise ConfigError(spec, "", "no such scenario file")
+        return _parse(path.read_text(), spec), spec
+    if spec in preset_names():
+        text = (resources.files("scara_qp") / "presets" / f"{spec}.toml").read_text()
+        return _parse(text, f"preset {spec}"), f"preset {spec}"
+    m = GENERATED.match(spec)
+    if m:
+        from .generate import generated
+
+        return generated(m.group(1), int(m.group(2)), spec), spec
+    raise ConfigError(
+        spec,
+        "",
+        "not a scenario file, a preset or a generated family; presets: "
+        + ", ".join(preset_names())
+        + "; generated: line-N, grid-N (N = 2..128)",
+    )
+
+
+def _parse(text: str, src: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(src, "", f"TOML syntax error: {e}") from None
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """'section.key=value' -> (['section', 'key'], value); value is read as TOML, else a string."""
+    key, sep, value = item.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError("--set", item, "must look like section.key=value")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value
+    return key.strip().split("."), parsed
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """A copy of raw with each --set applied; robots are addressed as robots.INDEX.field."""
+    out = copy.deepcopy(raw)
+    for item in overrides:
+        path, value = parse_override(item)
+        node: Any = out
+        for k, part in enumerate(path[:-1]):
+            where = ".".join(path[: k + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ConfigError("--set", item, f"{where}: no such robot index")
+                node = node[int(part)]
+            else:
+                node = node.setdefault(part, {})
+            if not isinstance(node, dict | list):
+                raise ConfigError("--set", item, f"{where} is not a table")
+        if isinstance(node, list):
+            raise ConfigError("--set", item, "cannot replace a whole robot; set its fields")
+        node[path[-1]] = value
+    return out
+
+
+def load(spec: str, overrides: list[str] | None = None, model: str | None = None) -> Scenario:
+    """Load, override (--set, then --model) and validate a scenario."""
+    raw, src = read(spec)
+    raw = apply_overrides(raw, list(overrides or []))
+    if model is not None:
+        raw = apply_overrides(raw, [f'safety.model="{model}"'])
+    return validate(raw, src)
+
+
+# ---- writing ---------------------------------------------------------------------------------
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, list | tuple | np.ndarray):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def _scalars(d: dict[str, Any]) -> list[str]:
+    """key = value lines for the entries of d that are not tables or arrays of tables."""
+    nested = ("safety", "control", "robots", "trajectory")
+    return [f"{k} = {_toml_value(v)}" for k, v in d.items() if v is not None and k not in nested]
+
+
+def to_toml(raw: dict[str, Any]) -> str:
+    """TOML text of a validated scenario table (the schema's shape, nothing more)."""
+    lines = _scalars(raw)
+    for section in ("safety", "control"):
+        lines += ["", f"[{section}]", *_scalars(raw[section])]
+    for robot in raw["robots"]:
+        lines += ["", "[[robots]]", *_scalars(robot)]
+        lines += ["[robots.trajectory]", *_scalars(robot["trajectory"])]
+    return "\n".join(lines) + "\n"

@@ -6,4 +6,13 @@ from .problem import QP, Builder, build_qp
 from .scenario import Scenario, load
 
 __version__ = "0.1.0"
-__all__ = ["QP", "BackendError", "Builder", "ConfigError", "ScaraQPError", "Scenario", "build_qp", "load"]
+__all__ = [
+    "QP",
+    "BackendError",
+    "Builder",
+    "ConfigError",
+    "ScaraQPError",
+    "Scenario",
+    "build_qp",
+    "load",
+]

@@ -58,7 +58,7 @@ def link_distances(pose: Pose, pairs: np.ndarray) -> np.ndarray:
 
 
 def min_point_distance(pose: Pose, pairs: np.ndarray) -> float:
-    """The paper's d_min [m]: minimum over critical-point pairs of different robots (inf if N = 1)."""
+    """The paper's d_min [m]: minimum over critical-point pairs of different robots."""
     return float(point_distances(pose, pairs).min()) if len(pairs) else np.inf
 
 

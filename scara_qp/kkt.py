@@ -11,7 +11,7 @@ from .problem import QP
 
 @dataclass(frozen=True)
 class Residuals:
-    """primal: max((G x - h)+, box excess); dual: ||H x + f + G^T z + z_box||_inf; gap: duality gap."""
+    """primal: max((G x - h)+, box excess); dual: ||H x + f + G^T z + z_box||_inf; gap."""
 
     primal: float
     dual: float

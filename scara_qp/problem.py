@@ -208,8 +208,18 @@ class Builder:
             a_i, a_j, h, fa, fb = a_i[keep], a_j[keep], h[keep], fa[keep], fb[keep]
             ri, rj, row_id = ri[keep], rj[keep], row_id[keep]
         return QP(
-            H_blocks=H, f=f, a_i=a_i, a_j=a_j, robot_i=ri, robot_j=rj, feature_i=fa,
-            feature_j=fb, h=h, lb=-self._box, ub=self._box, row_id=row_id,
+            H_blocks=H,
+            f=f,
+            a_i=a_i,
+            a_j=a_j,
+            robot_i=ri,
+            robot_j=rj,
+            feature_i=fa,
+            feature_j=fb,
+            h=h,
+            lb=-self._box,
+            ub=self._box,
+            row_id=row_id,
             candidates=self.candidates,
         )
 

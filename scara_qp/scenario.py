@@ -118,7 +118,7 @@ def _trajectory(raw: Any, src: str, prefix: str) -> dict[str, Any]:
 
 
 def _joint_limits(value: float | list[float], n: int, src: str) -> np.ndarray:
-    """qdot_max as (2N,) [rad/s]: a number, one per joint (2), or one per joint of each robot (2N)."""
+    """qdot_max as (2N,) [rad/s]: a number, one per joint (2), or one per joint of each robot."""
     v = np.atleast_1d(np.asarray(value, dtype=float))
     if v.size in (1, 2 * n):
         return np.broadcast_to(v, (2 * n,)).copy()
@@ -186,7 +186,9 @@ def _check_distinct_bases(arms: Arms, src: str) -> None:
     i, j = np.nonzero(np.triu(d < 1e-9, k=1))
     if i.size:
         raise ConfigError(
-            src, f"robots[{j[0]}].base", f"duplicates the base of robots[{i[0]}]: {arms.bases[i[0]]}"
+            src,
+            f"robots[{j[0]}].base",
+            f"duplicates the base of robots[{i[0]}]: {arms.bases[i[0]]}",
         )
 
 

@@ -1,4 +1,4 @@
-"""Field-by-field validation of TOML tables: one checker per field type, errors that name the field."""
+"""Field-by-field validation of TOML tables: one checker per field type; errors name the field."""
 
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ def boolean(v: Any, src: str, field: str) -> bool:
 def table(
     raw: Any, fields: Mapping[str, tuple[Check, Any]], src: str, prefix: str
 ) -> dict[str, Any]:
-    """Validate a TOML table against {key: (check, default or REQUIRED)}; unknown keys are errors."""
+    """Validate a TOML table against {key: (check, default or REQUIRED)}; unknown keys fail."""
     where = prefix or "top level"
     if not isinstance(raw, Mapping):
         raise _fail(src, where, "must be a table", raw)

@@ -1,7 +1,7 @@
-"""Desired end-effector paths r_d(t) with exact derivatives, one per robot, evaluated for all at once.
+"""Desired end-effector paths r_d(t) with exact derivatives, all robots evaluated at once.
 
-Every kind is one case of  r_d(t) = c + rho u(phase + omega t) + (B - A) tri(t / T), where tri is the
-triangle wave 0 -> 1 -> 0 over one period: a circle has B = A, a line has rho = 0, a hold has both.
+Every kind is one case of r_d(t) = c + rho u(phase + omega t) + (B - A) tri(t / T), where tri is
+the triangle wave 0 -> 1 -> 0 over one period: a circle has B = A, a line has rho = 0, a hold has both.
 """
 
 from __future__ import annotations
@@ -55,7 +55,11 @@ def from_specs(specs: list[dict]) -> Trajectories:
             sign = 1.0 if s["direction"] == "ccw" else -1.0
             omega[i] = sign * 2.0 * np.pi / s["period"]
         elif s["kind"] == "line":
-            center[i], sweep[i], period[i] = s["start"], np.subtract(s["end"], s["start"]), s["period"]
+            center[i], sweep[i], period[i] = (
+                s["start"],
+                np.subtract(s["end"], s["start"]),
+                s["period"],
+            )
         else:
             center[i] = s["point"]
     return Trajectories(center, radius, omega, phase, sweep, period)

@@ -10,8 +10,12 @@ from scara_qp.problem import QP, Builder
 
 
 def random_qps(
-    spec: str = "paper-encounter", model: str = "points", count: int = 20, seed: int = 0,
-    cull: bool = False, spread: float = 0.6,
+    spec: str = "paper-encounter",
+    model: str = "points",
+    count: int = 20,
+    seed: int = 0,
+    cull: bool = False,
+    spread: float = 0.6,
 ) -> list[QP]:
     """QPs of `spec` at random joint angles near q0 (within `spread` rad) and random times,
     keeping only states whose guarded distances are all >= d0 (so x = 0 is feasible)."""

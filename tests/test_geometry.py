@@ -229,15 +229,15 @@ def _parallel_family(rng, k, h, a, b, exact):
     z = np.zeros(k)
     p0, p1 = to_world(np.stack([a[0], z], -1)), to_world(np.stack([a[1], z], -1))
     q0, q1 = to_world(np.stack([b[0], h], -1)), to_world(np.stack([b[1], h], -1))
-    gap = np.maximum(
-        0.0, np.maximum(b.min(0) - a.max(0), a.min(0) - b.max(0))
-    )  # separation of [a] and [b]
+    gap = np.maximum(0.0, np.maximum(b.min(0) - a.max(0), a.min(0) - b.max(0)))
     return p0, p1, q0, q1, scale * np.hypot(h, gap)
 
 
-def _dyadic(rng, shape, lo, hi):
-    """Random multiples of 1/32 in [lo, hi]."""
-    return rng.integers(int(lo * 32), int(hi * 32) + 1, size=shape) / 32.0
+def _draw(rng, shape, exact):
+    """Uniform in [-2, 2]; with exact=True, random multiples of 1/32 there instead."""
+    if exact:
+        return rng.integers(-64, 65, size=shape) / 32.0
+    return rng.uniform(-2.0, 2.0, size=shape)
 
 
 _PARALLEL_SEEDS = {"offset": 10, "collinear_overlap": 12, "collinear_disjoint": 14}
@@ -248,24 +248,16 @@ _PARALLEL_SEEDS = {"offset": 10, "collinear_overlap": 12, "collinear_disjoint": 
 def test_parallel_families(family, exact):
     rng = np.random.default_rng(_PARALLEL_SEEDS[family] + exact)
     k = 4000
-    if exact:  # dyadic local coordinates and an exact frame: exactly parallel in floating point
-
-        def draw(*shape):
-            return _dyadic(rng, shape, -2, 2)
-    else:
-
-        def draw(*shape):
-            return rng.uniform(-2, 2, shape)
-
-    a = np.sort(draw(2, k), axis=0)
+    # exact: dyadic local coordinates and an exact frame, so exactly parallel in floating point.
+    a = np.sort(_draw(rng, (2, k), exact), axis=0)
     a[1] += 1 / 32  # p has positive length
-    length = np.abs(draw(k)) + 1 / 32
+    length = np.abs(_draw(rng, k, exact)) + 1 / 32
     h = np.zeros(k)
     if family == "offset":
-        b = np.stack([draw(k), draw(k)])
+        b = _draw(rng, (2, k), exact)
         h = length
     elif family == "collinear_overlap":
-        start = a[0] + (a[1] - a[0]) * np.abs(draw(k)) / 2  # a point of p
+        start = a[0] + (a[1] - a[0]) * np.abs(_draw(rng, k, exact)) / 2  # a point of p
         b = np.stack([start, start + rng.choice([-1, 1], k) * length])
     else:
         lo = np.where(rng.random(k) < 0.5, a[0] - length - 1, a[1] + length)
@@ -278,6 +270,14 @@ def test_parallel_families(family, exact):
     _check_consistent(p0, p1, q0, q1, s, t, c1, c2, dist)
     tol = (1e-14 if exact else 1e-12) * _magnitude(p0, p1, q0, q1)
     assert np.all(np.abs(dist - expected) <= tol)
+    if exact:  # documented choice: s = 0 when p0 projects into the interior of q
+        d2 = q1 - q0
+        e = np.sum(d2 * d2, axis=-1)
+        lam = np.sum((p0 - q0) * d2, axis=-1) / np.where(e > 0, e, 1.0)
+        inside = (lam > 1e-9) & (lam < 1 - 1e-9) & (e > 0)
+        assert family == "collinear_disjoint" or inside.sum() > 200
+        assert np.all(s[inside] == 0)
+        np.testing.assert_allclose(t[inside], lam[inside], rtol=0, atol=1e-12)
     if family == "collinear_overlap":
         assert np.all(np.abs(c1 - c2) <= tol[:, None])
     if family == "collinear_disjoint":
@@ -372,10 +372,11 @@ def test_point_segment(length):
     _check_consistent(p0, p1, q0, q1, s, t, c1, c2, dist)
     tol = 1e-12 * _magnitude(p0, p1, q0, q1)
     assert np.all(np.abs(dist - scale * ex) <= tol + 2 * length)
-    if length == 0.0:
-        par_pt = np.where(on_p, s, t)
-        assert np.all(par_pt == 0.0)
+    assert np.all(np.abs(dist - _exact_reference(p0, p1, q0, q1)) <= tol)
+    if length < 1e-12:  # below the degeneracy threshold: a point, at parameter 0
+        assert np.all(np.where(on_p, s, t) == 0.0)
         assert np.all(np.where(on_p[:, None], c1, c2) == c)
+    if length == 0.0:
         par_seg = np.where(on_p, t, s)
         np.testing.assert_allclose(par_seg, np.clip(pt[:, 0] / L, 0, 1), rtol=0, atol=1e-10)
 
@@ -469,7 +470,7 @@ def test_invariances():
     ints = rng.integers(-2, 3, size=(4, 5000, 2)).astype(float)
     p0, p1, q0, q1 = (np.concatenate([x, y]) for x, y in zip((p0, p1, q0, q1), ints, strict=True))
     s, t, _, _, dist = segment_closest(p0, p1, q0, q1)
-    for k in (2.0**-20, 2.0**30):
+    for k in (2.0**-60, 2.0**-20, 2.0**30, 2.0**60):
         ks, kt, _, _, kd = segment_closest(k * p0, k * p1, k * q0, k * q1)
         np.testing.assert_array_equal(ks, s)
         np.testing.assert_array_equal(kt, t)

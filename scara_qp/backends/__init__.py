@@ -5,7 +5,9 @@ Every list of backends (CLI, README, sweeps) comes from REGISTRY, filled by the 
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
+import pkgutil
 
 from ..errors import BackendError
 from .base import PROFILES, Backend, Option, Solution, Status, timed_solve
@@ -75,10 +77,26 @@ def make_backend(spec: str, **overrides: object) -> Backend:
     return cls(**(opts | overrides))
 
 
-# Importing the modules registers their backends; order is the order of every listing.
-from . import rnn, osqp, clarabel, proxqp, daqp, quadprog, piqp, qpsolvers  # noqa: E402, F401, I001
+def _register_all() -> None:
+    """Import every backend module of this package (each registers its classes on import)."""
+    helpers = {"base", "reference", "rnn_kernel"}
+    for info in pkgutil.iter_modules(__path__):
+        if info.name not in helpers:
+            importlib.import_module(f"{__name__}.{info.name}")
+
+
+_register_all()
 
 __all__ = [
-    "PROFILES", "REGISTRY", "Backend", "Option", "Solution", "Status", "available",
-    "make_backend", "parse_spec", "register", "timed_solve",
+    "PROFILES",
+    "REGISTRY",
+    "Backend",
+    "Option",
+    "Solution",
+    "Status",
+    "available",
+    "make_backend",
+    "parse_spec",
+    "register",
+    "timed_solve",
 ]

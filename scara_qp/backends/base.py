@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 from typing import Any, ClassVar
 
 import numpy as np
@@ -13,7 +13,7 @@ from ..errors import BackendError
 from ..problem import QP
 
 
-class Status(str, Enum):
+class Status(StrEnum):
     """What a backend says of one solve."""
 
     SOLVED = "solved"
@@ -94,6 +94,7 @@ class Backend:
 
     def __init__(self, **options: Any) -> None:
         self.settings = {k: o.default for k, o in self.options.items()} | options
+        self.reset()
 
     @property
     def spec(self) -> str:
@@ -106,6 +107,10 @@ class Backend:
 
     def reset(self) -> None:
         """Forget state kept between steps (workspaces, warm starts); the default keeps none."""
+
+    def start(self, dt: float) -> None:
+        """Called by the simulator before a run's first step with the control period dt [s]."""
+        self.reset()
 
 
 def timed_solve(backend: Backend, qp: QP) -> tuple[Solution, int]:

@@ -1,0 +1,139 @@
+"""Clarabel (interior point, sparse) through its own Python API.
+
+Cone form: [G; I; -I] x + s = [h; ub; -lb], s in NonnegativeConeT(m + 2n); P the upper triangle
+of H. With `update` (default) the solver is kept across steps with every candidate row in A
+(absent rows: zero values and b = ABSENT_B), and each step overwrites the values of P, q, A and
+b in place (solver.update, which needs presolve off), so the KKT pattern and its symbolic
+factorisation are reused. With update = false a fresh solver is built each step from the
+present rows only. Clarabel cannot warm start (an interior-point method starts from its own
+central point every time): there is no warm_start option.
+
+solver_time is Clarabel's solution.solve_time: the solve() call (equilibration, iterations),
+excluding the construction of the solver and the update.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..problem import QP
+from . import register
+from .base import EPS, Backend, Option, Solution, Status, failed
+from .osqp import candidate_matrix, same_pattern, triu_blocks, triu_values
+
+# Every clarabel.SolverStatus member (clarabel 0.11), by name.
+STATUS = {
+    "Unsolved": Status.FAILED,
+    "Solved": Status.SOLVED,
+    "PrimalInfeasible": Status.INFEASIBLE,
+    "DualInfeasible": Status.INFEASIBLE,
+    "AlmostSolved": Status.INACCURATE,
+    "AlmostPrimalInfeasible": Status.INFEASIBLE,
+    "AlmostDualInfeasible": Status.INFEASIBLE,
+    "MaxIterations": Status.MAX_ITER,
+    "MaxTime": Status.MAX_ITER,
+    "NumericalError": Status.FAILED,
+    "InsufficientProgress": Status.FAILED,
+    "CallbackTerminated": Status.FAILED,
+}
+
+# b of an absent (all-zero) candidate row: 0 <= ABSENT_B always holds. A moderate value, not
+# 1e20: Clarabel's residuals are relative to ||b||, and presolve (which drops infinite rows) is
+# off on the update path.
+ABSENT_B = 1.0
+
+
+@register
+class Clarabel(Backend):
+    """Clarabel 0.11 interior point; eps sets tol_gap_abs, tol_gap_rel and tol_feas."""
+
+    name = "clarabel"
+    package = "clarabel"
+    options = {
+        "eps": EPS,
+        "max_iter": Option(int, 200, "interior-point iteration limit (Clarabel's default 200)"),
+        "update": Option(
+            bool, True, "keep the solver and update its data in place (False: rebuild each step)"
+        ),
+    }
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        self.reset()
+
+    def reset(self) -> None:
+        self._solver: Any = None
+        self._candidates: np.ndarray | None = None
+
+    def _clarabel_settings(self) -> Any:
+        import clarabel
+
+        s = clarabel.DefaultSettings()
+        s.verbose = False
+        s.max_iter = self.settings["max_iter"]
+        s.presolve_enable = not self.settings["update"]
+        if self.settings["eps"] is not None:
+            s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = self.settings["eps"]
+        return s
+
+    def _build(self, qp: QP, candidates: np.ndarray, rows: np.ndarray) -> Any:
+        """A new solver for A = [G over `candidates`; I; -I], qp's rows placed at `rows` (the
+        other candidate rows stay zero)."""
+        import clarabel
+
+        n = qp.n
+        eye = sp.identity(n, format="csc")
+        A, self._slots = candidate_matrix(candidates, n, sp.vstack([eye, -eye]))
+        self._Ax, self._b = A.data, np.empty(A.shape[0])
+        self._fill(qp, rows)
+        cones = [clarabel.NonnegativeConeT(A.shape[0])]
+        return clarabel.DefaultSolver(
+            triu_blocks(qp.H_blocks), qp.f, A, self._b, cones, self._clarabel_settings()
+        )
+
+    def _fill(self, qp: QP, rows: np.ndarray) -> None:
+        """Scatter qp's rows into the Ax and b buffers at `rows` of the solver's G part."""
+        R, n = self._slots.shape[0], qp.n
+        self._Ax[self._slots] = 0.0
+        self._Ax[self._slots[rows]] = qp.values
+        self._b[:R] = ABSENT_B
+        self._b[rows] = qp.h
+        self._b[R : R + n] = qp.ub
+        self._b[R + n :] = -qp.lb
+
+    def _run(self, qp: QP) -> np.ndarray:
+        """Solve qp (update or rebuild); the rows of the solver's G part that hold qp's rows."""
+        if not self.settings["update"]:
+            rows = np.arange(qp.m)
+            self._solver = self._build(qp, qp.candidates[qp.row_id], rows)
+        elif self._solver is None or self._n != qp.n or not same_pattern(self._candidates, qp):
+            rows = qp.row_id
+            self._solver = self._build(qp, qp.candidates, rows)
+            self._candidates, self._n = qp.candidates, qp.n
+        else:
+            rows = qp.row_id
+            self._fill(qp, rows)
+            self._solver.update(P=triu_values(qp.H_blocks), q=qp.f, A=self._Ax, b=self._b)
+        return rows
+
+    def solve(self, qp: QP) -> Solution:
+        rows = self._run(qp)
+        sol = self._solver.solve()
+        status = STATUS.get(str(sol.status), Status.FAILED)
+        x = np.array(sol.x)
+        if status is Status.INFEASIBLE or not np.isfinite(x).all():
+            bad = status if status is Status.INFEASIBLE else Status.FAILED
+            return failed(qp, bad, int(sol.iterations))
+        z = np.array(sol.z)
+        R, n = self._slots.shape[0], qp.n
+        return Solution(
+            x=x,
+            z=np.maximum(z[rows], 0.0),
+            z_box=z[R : R + n] - z[R + n :],
+            status=status,
+            iterations=int(sol.iterations),
+            solver_time=float(sol.solve_time),
+        )

@@ -1,0 +1,138 @@
+"""The `scara-qp` command line: run, dump-qps, list, bench, animate."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import ScaraQPError
+from .scenario import MODELS
+
+
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="a scenario TOML file, a preset name, or line-N / grid-N")
+    p.add_argument(
+        "--backend", default="daqp", help="backend spec NAME[:key=value,...] (default daqp)"
+    )
+    p.add_argument("--model", choices=MODELS, help="constraint model (overrides safety.model)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override a scenario field, e.g. --set safety.d0=0.05 --set duration=2 "
+        "(robots: --set robots.0.q0=[0.1,0.2]); repeatable",
+    )
+
+
+def _load(args: argparse.Namespace):
+    from .backends import make_backend
+    from .scenario import load
+
+    return load(args.scenario, args.overrides, args.model), make_backend(args.backend)
+
+
+def _progress(total: int, label: str):
+    """A tqdm bar on stderr when it is a terminal, else None."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=label, unit="step", leave=False)
+    last = [0]
+
+    def update(done: int) -> None:
+        bar.update(done - last[0])
+        last[0] = done
+
+    return update, bar.close
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .metrics import summarize
+    from .outputs import write_run
+    from .simulate import simulate
+
+    sc, backend = _load(args)
+    update, close = _progress(sc.n_steps, f"{sc.name} {backend.spec}")
+    trace = simulate(sc, backend, reference=args.reference, progress=update)
+    close()
+    m = write_run(trace, Path(args.out))["metrics"] if args.out else summarize(trace)
+    print(
+        f"{sc.name} [{sc.model}] {backend.spec}: {trace.n_steps} steps, tracking rms "
+        f"{m['tracking_rms']:.3g} m (final max {m['tracking_final_max']:.3g}), min point distance "
+        f"{m['min_point_distance']:.4g} m, min link clearance {m['min_link_clearance']:.4g} m "
+        f"(d0 {sc.d0:g}), max violation {m['max_constraint_violation']:.2g}, solve median "
+        f"{m['solve_us_median']:.1f} us, step median {m['step_us_median']:.1f} us, "
+        f"fallbacks {m['fallbacks']}" + (f" -> {args.out}" if args.out else "")
+    )
+    return 0
+
+
+def cmd_dump(args: argparse.Namespace) -> int:
+    from .outputs import write_qps
+    from .simulate import simulate
+
+    sc, backend = _load(args)
+    trace = simulate(sc, backend, keep_qps=True)
+    write_qps(trace, Path(args.out))
+    print(f"{trace.n_steps} QPs of {sc.name} [{sc.model}] under {backend.spec} -> {args.out}")
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from .backends import REGISTRY, installed
+    from .scenario import preset_names
+
+    print("presets:")
+    for name in preset_names():
+        print(f"  {name}")
+    print("  line-N, grid-N (generated, N = 2..128)")
+    print("backends:")
+    for name, cls in REGISTRY.items():
+        opts = ", ".join(f"{k}={o.default}" for k, o in cls.options.items()) or "no options"
+        mark = "" if installed(cls) else "  [not installed]"
+        print(f"  {name}: {opts}{mark}")
+    import qpsolvers
+
+    print(f"  qpsolvers:<solver> for {', '.join(qpsolvers.available_solvers)}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="scara-qp", description=__doc__)
+    sub = top.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="simulate one scenario with one backend")
+    _scenario_args(p)
+    p.add_argument("--out", help="write trace.csv, steps.csv and summary.json into this folder")
+    p.add_argument(
+        "--reference",
+        action="store_true",
+        help="also solve each QP with the high-accuracy reference (optimality error)",
+    )
+    p.set_defaults(func=cmd_run)
+    p = sub.add_parser("dump-qps", help="store the closed-loop QP sequence as .npz")
+    _scenario_args(p)
+    p.add_argument("--out", required=True, help="the .npz file to write")
+    p.set_defaults(func=cmd_dump)
+    p = sub.add_parser("list", help="show presets and backends")
+    p.set_defaults(func=cmd_list)
+    return top
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScaraQPError as e:
+        print(f"scara-qp: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("scara-qp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""Headline metrics of a Trace, as DESIGN.md defines them. Every value is a plain float or int."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .simulate import FALLBACKS, Trace
+
+WARMUP_STEPS = 10  # timing statistics skip the first steps (JIT, caches, workspace setup)
+
+
+def _stats(prefix: str, values: np.ndarray) -> dict[str, float]:
+    """median, p95 and max of values (nan where empty or all nan)."""
+    v = values[np.isfinite(values)]
+    if not v.size:
+        return {f"{prefix}_median": np.nan, f"{prefix}_p95": np.nan, f"{prefix}_max": np.nan}
+    return {
+        f"{prefix}_median": float(np.median(v)),
+        f"{prefix}_p95": float(np.percentile(v, 95)),
+        f"{prefix}_max": float(v.max()),
+    }
+
+
+def tracking(trace: Trace) -> dict[str, float]:
+    """Tracking error [m]: RMS over robots and time, max, and max over the final 20% of the run."""
+    e = trace.tracking_error
+    tail = e[int(0.8 * e.shape[0]) :]
+    return {
+        "tracking_rms": float(np.sqrt(np.mean(e**2))),
+        "tracking_max": float(e.max()),
+        "tracking_final_max": float(tail.max()),
+    }
+
+
+def safety(trace: Trace) -> dict[str, float]:
+    """Point distance and link clearance [m]; steps below d0, their fraction and the worst depth."""
+    d0, S = trace.scenario.d0, trace.n_steps
+    out: dict[str, float] = {}
+    for key, series in (("point", trace.min_point_distance), ("link", trace.min_link_clearance)):
+        below = series < d0
+        out[f"min_{key}_distance" if key == "point" else "min_link_clearance"] = float(series.min())
+        out[f"{key}_violations"] = int(below.sum())
+        out[f"{key}_violation_fraction"] = float(below.sum() / S)
+        out[f"{key}_violation_depth"] = float(max(0.0, d0 - series.min()))
+    return out
+
+
+def solution_quality(trace: Trace) -> dict[str, float]:
+    """Constraint violation of the applied command, KKT residuals and optimality error (max and
+    median over steps, nan where the backend reports no duals or the reference was off)."""
+    out = {"max_constraint_violation": float(trace.max_violation.max())}
+    for key in ("primal", "dual", "gap", "opt_error"):
+        v = getattr(trace, key)
+        finite = v[np.isfinite(v)]
+        out[f"{key}_max"] = float(finite.max()) if finite.size else np.nan
+        out[f"{key}_median"] = float(np.median(finite)) if finite.size else np.nan
+    return out
+
+
+def timing(trace: Trace, warmup: int = WARMUP_STEPS) -> dict[str, float]:
+    """Build, solve and whole-step wall time [us] and the solver's own time [us] after warm-up."""
+    w = min(warmup, max(trace.n_steps - 1, 0))
+    out: dict[str, float] = {"warmup_steps": w}
+    for key in ("build", "solve", "step"):
+        out |= _stats(f"{key}_us", getattr(trace, f"{key}_ns")[w:] / 1e3)
+    out |= _stats("solver_us", trace.solver_time[w:] * 1e6)
+    return out
+
+
+def outcomes(trace: Trace) -> dict[str, float]:
+    """Status counts, fallback counts and iterations."""
+    statuses, counts = np.unique(trace.status.astype(str), return_counts=True)
+    out: dict[str, float] = {f"status_{s}": int(c) for s, c in zip(statuses, counts, strict=True)}
+    out["steps"] = trace.n_steps
+    out["fallbacks"] = int((trace.fallback > 0).sum())
+    for k, name in enumerate(FALLBACKS[1:], start=1):
+        out[f"fallback_{name}"] = int((trace.fallback == k).sum())
+    out["iterations_median"] = float(np.median(trace.iterations))
+    out["active_steps"] = int((trace.active > 0).sum())
+    out["max_multiplier"] = float(np.nanmax(trace.max_multiplier, initial=0.0))
+    return out
+
+
+def summarize(trace: Trace) -> dict[str, float]:
+    """Every headline metric of a run in one flat dict."""
+    return (
+        tracking(trace) | safety(trace) | solution_quality(trace) | timing(trace) | outcomes(trace)
+    )
+
+
+def per_robot_tracking(trace: Trace) -> dict[str, list[float]]:
+    """Per robot: tracking RMS and max over the final 20% [m]."""
+    e = trace.tracking_error
+    tail = e[int(0.8 * e.shape[0]) :]
+    return {
+        "tracking_rms": np.sqrt(np.mean(e**2, axis=0)).tolist(),
+        "tracking_final_max": tail.max(axis=0).tolist(),
+    }

@@ -1,0 +1,175 @@
+"""Files of a run: trace.csv, steps.csv, summary.json, and the QP sequence (.npz). All atomic."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .metrics import per_robot_tracking, summarize
+from .simulate import FALLBACKS, Trace
+
+PACKAGES = (
+    "scara-qp",
+    "numpy",
+    "scipy",
+    "qpsolvers",
+    "osqp",
+    "clarabel",
+    "proxsuite",
+    "daqp",
+    "piqp",
+    "quadprog",
+    "numba",
+)
+TRACE_COLUMNS = "step,t,robot,q1,q2,dq1,dq2,x,y,x_ref,y_ref"
+STEP_COLUMNS = (
+    "step,t,build_us,solve_us,step_us,status,iterations,min_point_distance,"
+    "min_link_clearance,max_constraint_violation,active_constraints,max_multiplier,fallback"
+)
+
+
+def versions() -> dict[str, str | None]:
+    """Installed version of each package the numbers depend on (None where not installed)."""
+    out: dict[str, str | None] = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def atomic_write(path: Path, data: str | bytes) -> None:
+    """Write data to path through a temporary file in the same folder and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode() if isinstance(data, str) else data)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def _csv(header: str, columns: list[np.ndarray], formats: list[str]) -> str:
+    buf = io.StringIO()
+    table = np.empty((columns[0].shape[0], len(columns)), dtype=object)
+    for k, c in enumerate(columns):
+        table[:, k] = c
+    np.savetxt(buf, table, fmt=formats, delimiter=",", header=header, comments="")
+    return buf.getvalue()
+
+
+def trace_csv(trace: Trace) -> str:
+    """One row per robot per step; exact float repr, so equal runs give equal bytes."""
+    S, N = trace.n_steps, trace.scenario.n_robots
+    step = np.repeat(np.arange(S), N)
+    cols = [
+        step,
+        trace.t[step],
+        np.tile(np.arange(N), S),
+        trace.q[..., 0].ravel(),
+        trace.q[..., 1].ravel(),
+        trace.dq[:, 0::2].ravel(),
+        trace.dq[:, 1::2].ravel(),
+        trace.ee[..., 0].ravel(),
+        trace.ee[..., 1].ravel(),
+        trace.ref[..., 0].ravel(),
+        trace.ref[..., 1].ravel(),
+    ]
+    return _csv(TRACE_COLUMNS, cols, ["%d", "%.17g", "%d"] + ["%.17g"] * 8)
+
+
+def steps_csv(trace: Trace) -> str:
+    """One row per step: timings [us], status, distances [m], violation, activity, fallback."""
+    cols = [
+        np.arange(trace.n_steps),
+        trace.t,
+        trace.build_ns / 1e3,
+        trace.solve_ns / 1e3,
+        trace.step_ns / 1e3,
+        trace.status,
+        trace.iterations,
+        trace.min_point_distance,
+        trace.min_link_clearance,
+        trace.max_violation,
+        trace.active,
+        trace.max_multiplier,
+        np.array(FALLBACKS, dtype=object)[trace.fallback],
+    ]
+    fmt = (
+        ["%d", "%.17g", "%.3f", "%.3f", "%.3f", "%s", "%d"] + ["%.17g"] * 3 + ["%d", "%.17g", "%s"]
+    )
+    return _csv(STEP_COLUMNS, cols, fmt)
+
+
+def summary(trace: Trace) -> dict[str, Any]:
+    """summary.json's content: scenario, backend, versions, headline metrics."""
+    return {
+        "scenario": trace.scenario.raw,
+        "backend": trace.backend,
+        "model": trace.scenario.model,
+        "versions": versions(),
+        "metrics": summarize(trace),
+        "per_robot": per_robot_tracking(trace),
+    }
+
+
+def _json(obj: Any) -> str:
+    def default(o: Any) -> Any:
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        raise TypeError(type(o).__name__)
+
+    # NaN is not JSON: write null
+    text = json.dumps(obj, indent=2, default=default, allow_nan=True)
+    return text.replace("NaN", "null").replace("-Infinity", "null").replace("Infinity", "null")
+
+
+def write_run(trace: Trace, out: Path) -> dict[str, Any]:
+    """Write trace.csv, steps.csv and summary.json into out; returns the summary."""
+    data = summary(trace)
+    atomic_write(out / "trace.csv", trace_csv(trace))
+    atomic_write(out / "steps.csv", steps_csv(trace))
+    atomic_write(out / "summary.json", _json(data) + "\n")
+    return data
+
+
+def write_qps(trace: Trace, path: Path) -> None:
+    """The closed-loop QP sequence as .npz: t (S,), q (S, N, 2), x (S, 2N), and H, f, G, h,
+    lb, ub indexed by step (object arrays where the row count varies), scenario (TOML text)."""
+    qps = trace.qps
+
+    def stack(get) -> np.ndarray:
+        arrays = [get(qp) for qp in qps]
+        if len({a.shape for a in arrays}) == 1:
+            return np.stack(arrays)
+        out = np.empty(len(arrays), dtype=object)
+        out[:] = arrays
+        return out
+
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf,
+        t=trace.t,
+        q=trace.q,
+        x=trace.dq,
+        H=stack(lambda p: p.H),
+        f=stack(lambda p: p.f),
+        G=stack(lambda p: p.G),
+        h=stack(lambda p: p.h),
+        lb=stack(lambda p: p.lb),
+        ub=stack(lambda p: p.ub),
+        scenario=np.array(trace.scenario.to_toml()),
+    )
+    atomic_write(path, buf.getvalue())

@@ -101,6 +101,49 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .environment import environment
+    from .harness import run_sweep
+    from .publish import write_report
+    from .sweep import read_sweep
+
+    sweep = read_sweep(args.sweep)
+    out = Path(args.out)
+    bar, close = _sweep_progress(len(sweep.tasks), sweep.name)
+    df = run_sweep(
+        sweep, out, quick=args.quick, workers=args.workers, scheduler=args.scheduler, progress=bar
+    )
+    close()
+    env = environment(
+        sweep=sweep.name, sweep_file=sweep.source, quick=args.quick, workers=args.workers,
+        scheduler=args.scheduler,
+    )
+    write_report(df, sweep, out, env)
+    failed = int((df["error"].fillna("") != "").sum())
+    print(f"{len(df)} runs of sweep {sweep.name} -> {out} ({failed} failed runs)")
+    return 0
+
+
+def _sweep_progress(total: int, label: str):
+    """A progress bar over sweep rows (tqdm on a terminal, one line per row otherwise)."""
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=label, unit="run")
+        return lambda done, _total: bar.update(done - bar.n), bar.close
+    return (lambda done, total: print(f"[{done}/{total}]", file=sys.stderr, flush=True)), (
+        lambda: None
+    )
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    from .animate import animate_run
+
+    path = animate_run(Path(args.run_dir), Path(args.out), fps=args.fps)
+    print(f"{args.run_dir} -> {path}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="scara-qp", description=__doc__)
     sub = top.add_subparsers(dest="command", required=True)
@@ -117,6 +160,24 @@ def parser() -> argparse.ArgumentParser:
     _scenario_args(p)
     p.add_argument("--out", required=True, help="the .npz file to write")
     p.set_defaults(func=cmd_dump)
+    p = sub.add_parser("bench", help="run a sweep and write tables and figures")
+    p.add_argument("sweep", nargs="?", help="a sweep TOML file (default: the packaged default)")
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.add_argument("--quick", action="store_true", help="the same runs on shortened scenarios")
+    p.add_argument(
+        "--workers", type=int, default=1,
+        help="processes for the accuracy runs (timing runs always run one at a time)",
+    )
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS",
+        help="send the accuracy runs to this Dask distributed scheduler instead",
+    )
+    p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("animate", help="draw a run's robots moving, as a GIF")
+    p.add_argument("run_dir", help="a folder written by scara-qp run --out")
+    p.add_argument("--out", required=True, help="the .gif file to write")
+    p.add_argument("--fps", type=int, default=20, help="frames per second (default 20)")
+    p.set_defaults(func=cmd_animate)
     p = sub.add_parser("list", help="show presets and backends")
     p.set_defaults(func=cmd_list)
     return top

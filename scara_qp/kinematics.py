@@ -6,15 +6,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-def _u(a: np.ndarray) -> np.ndarray:
-    """Unit vectors (cos a, sin a), shape (..., 2)."""
-    return np.stack([np.cos(a), np.sin(a)], axis=-1)
+from .jit import njit
 
 
-def _du(a: np.ndarray) -> np.ndarray:
-    """Derivatives (-sin a, cos a) of _u, shape (..., 2)."""
-    return np.stack([-np.sin(a), np.cos(a)], axis=-1)
+@njit
+def _forward(bases, links, q, P, J):
+    """Fill P (N, 3, 2) and J (N, 3, 2, 2) for joint angles q (N, 2); see Arms.forward."""
+    for i in range(bases.shape[0]):
+        l1, l2 = links[i, 0], links[i, 1]
+        c1, s1 = np.cos(q[i, 0]), np.sin(q[i, 0])
+        c12, s12 = np.cos(q[i, 0] + q[i, 1]), np.sin(q[i, 0] + q[i, 1])
+        P[i, 0, 0], P[i, 0, 1] = bases[i, 0], bases[i, 1]
+        P[i, 1, 0], P[i, 1, 1] = bases[i, 0] + l1 * c1, bases[i, 1] + l1 * s1
+        P[i, 2, 0], P[i, 2, 1] = P[i, 1, 0] + l2 * c12, P[i, 1, 1] + l2 * s12
+        J[i, 1, 0, 0], J[i, 1, 1, 0] = -l1 * s1, l1 * c1
+        J[i, 2, 0, 0], J[i, 2, 1, 0] = -l1 * s1 - l2 * s12, l1 * c1 + l2 * c12
+        J[i, 2, 0, 1], J[i, 2, 1, 1] = -l2 * s12, l2 * c12
 
 
 @dataclass(frozen=True)
@@ -56,18 +63,13 @@ class Arms:
         return np.abs(self.links[:, 0] - self.links[:, 1])
 
     def forward(self, q: np.ndarray) -> Pose:
-        """Critical points and Jacobians at joint angles q (N, 2) [rad]."""
-        l1, l2 = self.links[:, 0, None], self.links[:, 1, None]
-        a1, a12 = q[:, 0], q[:, 0] + q[:, 1]
-        u1, u12, du1, du12 = _u(a1), _u(a12), _du(a1), _du(a12)
-        p1 = self.bases + l1 * u1
-        p2 = p1 + l2 * u12
+        """Critical points and Jacobians at joint angles q (N, 2) [rad]: p0 = b, p1 = b + l1 u(q1),
+        p2 = p1 + l2 u(q1 + q2), u(a) = (cos a, sin a); J_0 = 0, J_1 = [l1 u'(q1), 0],
+        J_2 = [l1 u'(q1) + l2 u'(q1 + q2), l2 u'(q1 + q2)]."""
         n = self.n
-        jac = np.zeros((n, 3, 2, 2))
-        jac[:, 1, :, 0] = l1 * du1
-        jac[:, 2, :, 0] = l1 * du1 + l2 * du12
-        jac[:, 2, :, 1] = l2 * du12
-        return Pose(points=np.stack([self.bases, p1, p2], axis=1), jac=jac)
+        P, J = np.empty((n, 3, 2)), np.zeros((n, 3, 2, 2))
+        _forward(self.bases, self.links, np.ascontiguousarray(q, dtype=float), P, J)
+        return Pose(points=P, jac=J)
 
     def inverse(self, targets: np.ndarray, elbow: np.ndarray) -> np.ndarray:
         """Joint angles (N, 2) [rad] that put each end effector at targets (N, 2) [m].

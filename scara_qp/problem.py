@@ -15,11 +15,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from .clearance import LINK_PAIRS, POINT_PAIRS, pairs_within
-from .geometry import segment_closest
-from .kinematics import Pose
+from .geometry import closest_params
+from .jit import njit
+from .kinematics import Pose, _forward
 from .scenario import Scenario
+from .trajectory import _evaluate
 
 ROWS_PER_PAIR = {"points": 8, "closest": 1, "capsules": 4}
+MODELS = ("points", "closest", "capsules")  # kernel codes 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -29,9 +32,10 @@ class QP:
     H_blocks (N, 2, 2) the diagonal blocks of H; f (n,); a_i, a_j (m, 2) the two nonzero pieces
     of each row of G; robot_i, robot_j (m,) the robots they touch; feature_i, feature_j (m,) the
     critical point (points, closest) or link (capsules) of each robot; h (m,); lb, ub (n,);
-    row_id (m,) the row's index among the candidate rows of the unculled QP, stable across steps;
-    candidates (R, 2) the robot pair of every candidate row (static: the sparsity pattern of the
-    unculled G, for backends that keep a fixed-pattern workspace).
+    row_id (m,) the row's index into `candidates`, stable across steps; candidates (R, 2) the
+    robot pair of every candidate row: every feature pair of the robot pairs the broad phase
+    keeps (all pairs when culling is off). Static: the sparsity pattern of the largest G, for
+    backends that keep a fixed-pattern workspace. Culled rows are absent from G and h.
     """
 
     H_blocks: np.ndarray
@@ -133,95 +137,228 @@ class Builder:
         self.pairs = pairs
         self._box = scenario.qdot_max
         self._qmax = qmax
+        self._code = MODELS.index(self.model)
+        tr = scenario.trajectories
+        self._table = np.concatenate(
+            [
+                arms.bases,
+                arms.links,
+                tr.center,
+                tr.radius[:, None],
+                tr.omega[:, None],
+                tr.phase[:, None],
+                tr.sweep,
+                tr.line_period[:, None],
+                qmax,
+            ],
+            axis=1,
+        )
+        self._feat = LINK_PAIRS if self.model == "capsules" else POINT_PAIRS[1:]  # no base-base
         per = ROWS_PER_PAIR[self.model]
-        self.n_candidates = per * len(pairs)
-        if self.model == "capsules":
-            self._feat = LINK_PAIRS
-        else:
-            self._feat = POINT_PAIRS[1:]  # base-base rows are constant: dropped
-        rep = len(self._feat) if self.model != "closest" else 1
-        self._ri = np.repeat(pairs[:, 0], rep)
-        self._rj = np.repeat(pairs[:, 1], rep)
-        self._row_id = np.arange(self.n_candidates)
-        self.candidates = np.stack([self._ri, self._rj], axis=1)
+        self.candidates = np.repeat(pairs, per, axis=0)
+        self.n_candidates = self.candidates.shape[0]
 
     def _cull_gap(self) -> np.ndarray:
         """Per-robot share of the gap beyond which every row of a pair is provably inactive.
 
         A row with |d| >= delta has k1 h >= k1 (delta^2 - D^2) / 2 and box-maximal left side
         <= (s_i + s_j) delta; it never binds once delta >= (c + sqrt(c^2 + k1^2 D^2)) / k1 with
-        c = s_i + s_j. Split between the two robots in proportion: gap_i from s_i alone is an
-        enough: gap_i + gap_j >= delta*(s_i + s_j) because sqrt(c^2 + K^2) is convex in c."""
+        c = s_i + s_j. Each robot gets half of delta*(2 s_i); that is enough for every pair,
+        gap_i + gap_j >= delta*(s_i + s_j), because sqrt(c^2 + K^2) is convex in c."""
         k1, D = self.scenario.gain, self.clearance
         c = 2 * self._speed
         return 0.5 * (c + np.sqrt(c**2 + (k1 * D) ** 2)) / k1
 
-    def objective(self, pose: Pose, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """H blocks (N, 2, 2) and f (2N,) of the tracking objective at time t."""
+    def assemble(self, q: np.ndarray, t: float) -> tuple[QP, Pose]:
+        """The QP at joint angles q (N, 2) [rad] and time t [s], and the pose it was built at.
+        One compiled call evaluates kinematics, r_d(t), the objective and every candidate row."""
         sc = self.scenario
-        r_d, rdot_d = sc.trajectories(t)
-        J = pose.jac[:, 2]
-        rdot_ref = rdot_d - sc.feedback_gain * (pose.end_effector - r_d)
-        H = np.einsum("nki,nkj->nij", J, J) + sc.regularization * np.eye(2)
-        f = -np.einsum("nki,nk->ni", J, rdot_ref).reshape(-1)
-        return H, f
-
-    def features(self, pose: Pose) -> tuple[np.ndarray, ...]:
-        """Per candidate row: d (R, 2), J_a (R, 2, 2), J_b (R, 2, 2), feature_i, feature_j (R,)."""
-        P, J = pose.points, pose.jac
-        i, j = self.pairs[:, 0], self.pairs[:, 1]
-        if self.model == "capsules":
-            la, lb = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
-            pi, pj = P[i], P[j]
-            s, t, ci, cj, _ = segment_closest(pi[:, la], pi[:, la + 1], pj[:, lb], pj[:, lb + 1])
-            s, t = s[..., None, None], t[..., None, None]
-            Ja = (1 - s) * J[i][:, la] + s * J[i][:, la + 1]
-            Jb = (1 - t) * J[j][:, lb] + t * J[j][:, lb + 1]
-            fa, fb = np.broadcast_to(la, s.shape[:2]), np.broadcast_to(lb, s.shape[:2])
-            d = ci - cj
-        else:
-            fa, fb = self._feat[:, 0], self._feat[:, 1]
-            d = P[i][:, fa] - P[j][:, fb]  # (P, 8, 2)
-            Ja, Jb = J[i][:, fa], J[j][:, fb]
-            fa, fb = np.broadcast_to(fa, d.shape[:2]), np.broadcast_to(fb, d.shape[:2])
-            if self.model == "closest":
-                k = np.argmin(np.einsum("pkx,pkx->pk", d, d), axis=1)
-                rows = np.arange(len(k))
-                d, Ja, Jb, fa, fb = (a[rows, k][:, None] for a in (d, Ja, Jb, fa, fb))
-        flat = (d.reshape(-1, 2), Ja.reshape(-1, 2, 2), Jb.reshape(-1, 2, 2))
-        return (*flat, fa.reshape(-1), fb.reshape(-1))
-
-    def build(self, q: np.ndarray, t: float, pose: Pose | None = None) -> QP:
-        """The QP at joint angles q (N, 2) [rad] and time t [s]."""
-        sc = self.scenario
-        pose = self.scenario.arms.forward(q) if pose is None else pose
-        H, f = self.objective(pose, t)
-        d, Ja, Jb, fa, fb = self.features(pose)
-        a_i = -np.einsum("rk,rkl->rl", d, Ja)
-        a_j = np.einsum("rk,rkl->rl", d, Jb)
-        h = 0.5 * sc.gain * (np.einsum("rk,rk->r", d, d) - self.clearance**2)
-        ri, rj, row_id = self._ri, self._rj, self._row_id
-        if sc.cull:
-            # the largest value the row's left side takes in the box; at or below h it never binds
-            top = (np.abs(a_i) * self._qmax[ri]).sum(1) + (np.abs(a_j) * self._qmax[rj]).sum(1)
-            keep = h < top
-            a_i, a_j, h, fa, fb = a_i[keep], a_j[keep], h[keep], fa[keep], fb[keep]
-            ri, rj, row_id = ri[keep], rj[keep], row_id[keep]
-        return QP(
+        P, J, H, f, a_i, a_j, h, meta, m = _assemble(
+            self._code,
+            self._table,
+            self.pairs,
+            self._feat,
+            np.ascontiguousarray(q, float),
+            float(t),
+            sc.feedback_gain,
+            sc.regularization,
+            self.clearance,
+            sc.gain,
+            sc.cull,
+        )
+        qp = QP(
             H_blocks=H,
             f=f,
-            a_i=a_i,
-            a_j=a_j,
-            robot_i=ri,
-            robot_j=rj,
-            feature_i=fa,
-            feature_j=fb,
-            h=h,
+            a_i=a_i[:m],
+            a_j=a_j[:m],
+            robot_i=meta[0, :m],
+            robot_j=meta[1, :m],
+            feature_i=meta[2, :m],
+            feature_j=meta[3, :m],
+            h=h[:m],
             lb=-self._box,
             ub=self._box,
-            row_id=row_id,
+            row_id=meta[4, :m],
             candidates=self.candidates,
         )
+        return qp, Pose(points=P, jac=J)
+
+    def build(self, q: np.ndarray, t: float) -> QP:
+        """The QP at joint angles q (N, 2) [rad] and time t [s]."""
+        return self.assemble(q, t)[0]
+
+
+# Columns of Builder._table, one row per robot: the constants the kernel needs, in one array
+# (each array argument of a compiled call costs dispatch time).
+BASE, LINKS, CENTER, RADIUS, OMEGA, PHASE, SWEEP, PERIOD, QMAX = (
+    slice(0, 2),
+    slice(2, 4),
+    slice(4, 6),
+    6,
+    7,
+    8,
+    slice(9, 11),
+    11,
+    slice(12, 14),
+)
+
+
+@njit
+def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
+    n = table.shape[0]
+    P, J = np.empty((n, 3, 2)), np.zeros((n, 3, 2, 2))
+    _forward(table[:, BASE], table[:, LINKS], q, P, J)
+    r_d, rdot_d = np.empty((1, n, 2)), np.empty((1, n, 2))
+    _evaluate(
+        table[:, CENTER],
+        table[:, RADIUS],
+        table[:, OMEGA],
+        table[:, PHASE],
+        table[:, SWEEP],
+        table[:, PERIOD],
+        np.array([t]),
+        r_d,
+        rdot_d,
+    )
+    H, f = np.empty((n, 2, 2)), np.empty(2 * n)
+    _objective(P, J, r_d[0], rdot_d[0], C0, eps, H, f)
+    R = pairs.shape[0] * (feat.shape[0] if code != 1 else 1)
+    a_i, a_j, h = np.empty((R, 2)), np.empty((R, 2)), np.empty(R)
+    meta = np.empty((5, R), dtype=np.int64)  # robot_i, robot_j, feature_i, feature_j, row_id
+    m = _rows(code, P, J, pairs, feat, D, k1, table[:, QMAX], cull, a_i, a_j, h, meta)
+    return P, J, H, f, a_i, a_j, h, meta, m
+
+
+@njit
+def _objective(P, J, r_d, rdot_d, C0, eps, H, f):
+    for i in range(P.shape[0]):
+        v0 = rdot_d[i, 0] - C0 * (P[i, 2, 0] - r_d[i, 0])
+        v1 = rdot_d[i, 1] - C0 * (P[i, 2, 1] - r_d[i, 1])
+        for a in range(2):
+            f[2 * i + a] = -(J[i, 2, 0, a] * v0 + J[i, 2, 1, a] * v1)
+            for b in range(2):
+                H[i, a, b] = J[i, 2, 0, a] * J[i, 2, 0, b] + J[i, 2, 1, a] * J[i, 2, 1, b]
+            H[i, a, a] += eps
+
+
+@njit
+def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, D, k1, qmax, cull, a_i, a_j, h, meta, m):
+    """Write row m (a_i = -d^T J_a, a_j = d^T J_b, h = k1 (|d|^2 - D^2) / 2) unless culled:
+    a row whose box-maximal left side is <= h never binds. Returns the next free row."""
+    ai0 = -(d0 * Ja[0, 0] + d1 * Ja[1, 0])
+    ai1 = -(d0 * Ja[0, 1] + d1 * Ja[1, 1])
+    aj0 = d0 * Jb[0, 0] + d1 * Jb[1, 0]
+    aj1 = d0 * Jb[0, 1] + d1 * Jb[1, 1]
+    hr = 0.5 * k1 * (d0 * d0 + d1 * d1 - D * D)
+    top = abs(ai0) * qmax[i, 0] + abs(ai1) * qmax[i, 1] + abs(aj0) * qmax[j, 0]
+    top += abs(aj1) * qmax[j, 1]
+    if cull and hr >= top:
+        return m
+    a_i[m, 0], a_i[m, 1], a_j[m, 0], a_j[m, 1], h[m] = ai0, ai1, aj0, aj1, hr
+    meta[0, m], meta[1, m], meta[2, m], meta[3, m], meta[4, m] = i, j, fa, fb, rid
+    return m + 1
+
+
+@njit
+def _rows(code, P, J, pairs, feat, D, k1, qmax, cull, a_i, a_j, h, meta):
+    """Evaluate every candidate row (code 0 points, 1 closest, 2 capsules); returns m."""
+    m = 0
+    Ja, Jb = np.empty((2, 2)), np.empty((2, 2))
+    for p in range(pairs.shape[0]):
+        i, j = pairs[p, 0], pairs[p, 1]
+        if code == 2:
+            for k in range(feat.shape[0]):
+                la, lb = feat[k, 0], feat[k, 1]
+                s, t = closest_params(
+                    P[i, la, 0],
+                    P[i, la, 1],
+                    P[i, la + 1, 0],
+                    P[i, la + 1, 1],
+                    P[j, lb, 0],
+                    P[j, lb, 1],
+                    P[j, lb + 1, 0],
+                    P[j, lb + 1, 1],
+                )
+                d = (1 - s) * P[i, la] + s * P[i, la + 1] - (1 - t) * P[j, lb] - t * P[j, lb + 1]
+                Ja[:, :] = (1 - s) * J[i, la] + s * J[i, la + 1]
+                Jb[:, :] = (1 - t) * J[j, lb] + t * J[j, lb + 1]
+                m = _emit(
+                    d[0],
+                    d[1],
+                    Ja,
+                    Jb,
+                    i,
+                    j,
+                    la,
+                    lb,
+                    4 * p + k,
+                    D,
+                    k1,
+                    qmax,
+                    cull,
+                    a_i,
+                    a_j,
+                    h,
+                    meta,
+                    m,
+                )
+        elif code == 0:
+            for k in range(feat.shape[0]):
+                a, b = feat[k, 0], feat[k, 1]
+                d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
+                m = _emit(
+                    d0,
+                    d1,
+                    J[i, a],
+                    J[j, b],
+                    i,
+                    j,
+                    a,
+                    b,
+                    8 * p + k,
+                    D,
+                    k1,
+                    qmax,
+                    cull,
+                    a_i,
+                    a_j,
+                    h,
+                    meta,
+                    m,
+                )
+        else:
+            best, kb = np.inf, 0
+            for k in range(feat.shape[0]):
+                a, b = feat[k, 0], feat[k, 1]
+                d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
+                if d0 * d0 + d1 * d1 < best:
+                    best, kb = d0 * d0 + d1 * d1, k
+            a, b = feat[kb, 0], feat[kb, 1]
+            d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
+            m = _emit(
+                d0, d1, J[i, a], J[j, b], i, j, a, b, p, D, k1, qmax, cull, a_i, a_j, h, meta, m
+            )
+    return m
 
 
 def build_qp(scenario: Scenario, q: np.ndarray, t: float) -> QP:

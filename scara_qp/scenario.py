@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import re
 import tomllib
 from dataclasses import dataclass
@@ -193,11 +194,12 @@ def _check_distinct_bases(arms: Arms, src: str) -> None:
 
 
 def _check_reachable(arms: Arms, traj: Trajectories, duration: float, src: str) -> None:
-    """Every r_d(t) for t in [0, duration] must lie in its robot's annulus [|l1 - l2|, l1 + l2]."""
+    """Every r_d(t), t in [0, duration], must lie in its robot's annulus [|l1 - l2|, l1 + l2]:
+    checked on 4001 times per robot over its own period (or the duration, if shorter)."""
     circle_periods = 2 * np.pi / np.maximum(np.abs(traj.omega), 1e-12)
     periods = np.where(traj.radius > 0, circle_periods, traj.line_period)
-    t = np.linspace(0.0, min(duration, float(periods.max())), 4001)
-    dist = np.linalg.norm(traj(t)[0] - arms.bases, axis=-1)
+    times = np.linspace(0.0, 1.0, 4001)[:, None] * np.minimum(duration, periods)
+    dist = np.linalg.norm(traj.at(times) - arms.bases, axis=-1)
     tol = 1e-9
     bad = (dist > arms.reach + tol) | (dist < arms.inner_reach - tol)
     if bad.any():
@@ -206,7 +208,7 @@ def _check_reachable(arms: Arms, traj: Trajectories, duration: float, src: str) 
             src,
             f"robots[{i}].trajectory",
             f"leaves the reachable annulus [{arms.inner_reach[i]:.4g}, {arms.reach[i]:.4g}] m of "
-            f"robots[{i}] at t = {t[k]:.4g} s (distance from base {dist[k, i]:.4g} m)",
+            f"robots[{i}] at t = {times[k, i]:.4g} s (distance from base {dist[k, i]:.4g} m)",
         )
 
 
@@ -241,7 +243,7 @@ def read(spec: str) -> tuple[dict[str, Any], str]:
     if spec.endswith(".toml") or path.exists():
         if not path.is_file():
             raise ConfigError(spec, "", "no such scenario file")
-        return _parse(path.read_text(), spec), spec
+        return _parse(path.read_text(encoding="utf-8"), spec), spec
     if spec in preset_names():
         text = (resources.files("scara_qp") / "presets" / f"{spec}.toml").read_text()
         return _parse(text, f"preset {spec}"), f"preset {spec}"
@@ -315,8 +317,8 @@ def load(spec: str, overrides: list[str] | None = None, model: str | None = None
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, str):  # a JSON string is a TOML basic string once DEL is escaped too
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(v, list | tuple | np.ndarray):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return repr(v)

@@ -22,13 +22,17 @@ def number(*, positive: bool = False, nonneg: bool = False) -> Check:
     def check(v: Any, src: str, field: str) -> float:
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise _fail(src, field, "must be a number", v)
+        try:
+            v = float(v)  # TOML integers are unbounded: a huge one overflows here
+        except OverflowError:
+            raise _fail(src, field, "must be finite", v) from None
         if not math.isfinite(v):
             raise _fail(src, field, "must be finite", v)
         if positive and v <= 0:
             raise _fail(src, field, "must be > 0", v)
         if nonneg and v < 0:
             raise _fail(src, field, "must be >= 0", v)
-        return float(v)
+        return v
 
     return check
 

@@ -101,8 +101,7 @@ def simulate(
     for k in range(S):
         t0 = clock()
         t = k * dt
-        pose = sc.arms.forward(q)
-        qp = builder.build(q, t, pose)
+        qp, pose = builder.assemble(q, t)
         t1 = clock()
         sol, solve_ns = timed_solve(backend, qp)
         x, fb = _apply(sol, qp, backend)

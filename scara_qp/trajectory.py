@@ -1,7 +1,8 @@
 """Desired end-effector paths r_d(t) with exact derivatives, all robots evaluated at once.
 
 Every kind is one case of r_d(t) = c + rho u(phase + omega t) + (B - A) tri(t / T), where tri is
-the triangle wave 0 -> 1 -> 0 over one period: a circle has B = A, a line has rho = 0, a hold has both.
+the triangle wave 0 -> 1 -> 0 over one period: a circle has B = A, a line has rho = 0, a hold
+has both.
 """
 
 from __future__ import annotations
@@ -9,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .jit import njit
 
 KINDS = ("circle", "line", "hold")
 
@@ -29,19 +32,43 @@ class Trajectories:
     line_period: np.ndarray
 
     def __call__(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """r_d(t) and rdot_d(t), each (N, 2) for scalar t or (T, N, 2) for t of shape (T,)."""
-        t = np.asarray(t, dtype=float)[..., None]
-        a = self.phase + self.omega * t
-        cos, sin = np.cos(a)[..., None], np.sin(a)[..., None]
-        rho, omega = self.radius[:, None], self.omega[:, None]
-        tau = np.mod(t / self.line_period, 1.0)[..., None]
-        tri = np.where(tau < 0.5, 2.0 * tau, 2.0 - 2.0 * tau)
-        dtri = np.where(tau < 0.5, 2.0, -2.0) / self.line_period[:, None]
-        circ = np.concatenate([cos, sin], axis=-1)
-        dcirc = np.concatenate([-sin, cos], axis=-1)
-        r = self.center + rho * circ + self.sweep * tri
-        rdot = rho * omega * dcirc + self.sweep * dtri
+        """r_d(t) [m] and rdot_d(t) [m/s], each (N, 2) for scalar t or (T, N, 2) for t (T,)."""
+        n = self.radius.shape[0]
+        ts = np.atleast_1d(np.asarray(t, dtype=float)).reshape(-1)
+        r, rdot = self._evaluate(np.repeat(ts[:, None], n, axis=1))
+        if np.ndim(t) == 0:
+            return r[0], rdot[0]
+        return r.reshape(*np.shape(t), n, 2), rdot.reshape(*np.shape(t), n, 2)
+
+    def at(self, times: np.ndarray) -> np.ndarray:
+        """r_d [m] (T, N, 2) with robot i evaluated at its own times[:, i] (times (T, N))."""
+        return self._evaluate(np.ascontiguousarray(times, dtype=float))[0]
+
+    def _evaluate(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r, rdot = np.empty((*times.shape, 2)), np.empty((*times.shape, 2))
+        _evaluate(
+            self.center, self.radius, self.omega, self.phase, self.sweep, self.line_period,
+            times, r, rdot,
+        )
         return r, rdot
+
+
+@njit
+def _evaluate(center, radius, omega, phase, sweep, period, ts, r, rdot):
+    """Fill r, rdot (T, N, 2), robot i at times ts[:, i] (ts (T, N)); see the module docstring."""
+    for k in range(ts.shape[0]):
+        for i in range(center.shape[0]):
+            a = phase[i] + omega[i] * ts[k, i]
+            c, s = np.cos(a), np.sin(a)
+            tau = ts[k, i] / period[i] - np.floor(ts[k, i] / period[i])
+            up = tau < 0.5
+            tri = 2.0 * tau if up else 2.0 - 2.0 * tau
+            dtri = (2.0 if up else -2.0) / period[i]
+            for x in range(2):
+                circ = c if x == 0 else s
+                dcirc = -s if x == 0 else c
+                r[k, i, x] = center[i, x] + radius[i] * circ + sweep[i, x] * tri
+                rdot[k, i, x] = radius[i] * omega[i] * dcirc + sweep[i, x] * dtri
 
 
 def from_specs(specs: list[dict]) -> Trajectories:

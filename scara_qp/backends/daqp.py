@@ -87,8 +87,8 @@ class DAQP(Backend):
         import daqp
 
         n, R = qp.n, qp.n_candidates
-        cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
-        self._slots = n * np.arange(R)[:, None] + cols  # (R, 4) flat indices into A
+        slots = n * np.arange(R)[:, None] + 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
+        self._slots_i, self._slots_j = slots[:, :2].copy(), slots[:, 2:].copy()  # into A.flat
         self._hslots = block_slots(n // 2)
         self._H = np.zeros((n, n))
         self._A = np.zeros((R, n))
@@ -104,21 +104,21 @@ class DAQP(Backend):
 
     def _fill(self, qp: QP) -> None:
         """Scatter qp into the H, A and bound buffers (absent rows: bupper = DAQP_INF)."""
-        n = qp.n
-        np.put(self._H, self._hslots, qp.H_blocks)
+        n, A = qp.n, self._A.reshape(-1)
+        self._H.reshape(-1)[self._hslots] = qp.H_blocks.reshape(-1)
         rows = self._bu[n:]
         if qp.m == qp.n_candidates:  # nothing culled: row_id is the identity
-            np.put(self._A, self._slots, qp.values)
+            A[self._slots_i], A[self._slots_j] = qp.a_i, qp.a_j
             rows[:] = qp.h
         else:
-            np.put(self._A, self._slots[qp.row_id], qp.values)
+            A[self._slots_i[qp.row_id]], A[self._slots_j[qp.row_id]] = qp.a_i, qp.a_j
             rows.fill(DAQP_INF)
             rows[qp.row_id] = qp.h
         self._bu[:n] = qp.ub
         self._bl[:n] = qp.lb
 
     def solve(self, qp: QP) -> Solution:
-        if self._model is None or qp.n != self._H.shape[0] or not same_pattern(self._candidates, qp):
+        if not same_pattern(self._candidates, qp) or qp.n != self._H.shape[0]:
             flag = self._setup(qp)
         else:
             self._fill(qp)

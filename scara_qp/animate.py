@@ -1,0 +1,127 @@
+"""Animation of a written run: the arms moving, their end-effector trails and reference paths."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.figure import Figure
+
+from .errors import ConfigError
+from .plots import Robots, color
+from .scenario import Scenario, validate
+
+TRACE_FIELDS = ("step", "t", "robot", "q1", "q2", "x", "y", "x_ref", "y_ref")
+DPI = 90  # GIF frames are smaller than the PNG figures
+
+
+def _read_json(path: Path) -> dict:
+    if not path.is_file():
+        raise ConfigError(str(path), "", "missing: a run folder holds trace.csv and summary.json")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError(str(path), "", f"not valid JSON: {e}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("scenario"), dict):
+        raise ConfigError(str(path), "scenario", "missing: summary.json has no scenario table")
+    return data
+
+
+def _read_trace(path: Path, n_robots: int) -> dict[str, np.ndarray]:
+    """trace.csv as arrays (S, N) per column of TRACE_FIELDS, rows ordered by step and robot."""
+    if not path.is_file():
+        raise ConfigError(str(path), "", "missing: a run folder holds trace.csv and summary.json")
+    try:
+        table = pd.read_csv(path)
+    except (OSError, ValueError) as e:
+        raise ConfigError(str(path), "", f"not a readable CSV: {e}") from None
+    missing = [c for c in TRACE_FIELDS if c not in table.columns]
+    if missing:
+        raise ConfigError(str(path), missing[0], f"column missing; needs {', '.join(TRACE_FIELDS)}")
+    table = table.sort_values(["step", "robot"])
+    if table.empty or len(table) % n_robots or set(table["robot"]) != set(range(n_robots)):
+        raise ConfigError(
+            str(path), "robot", f"needs one row per step for each of {n_robots} robots"
+        )
+    return {c: table[c].to_numpy(float).reshape(-1, n_robots) for c in TRACE_FIELDS}
+
+
+def _drop_nulls(v: Any) -> Any:
+    """JSON null means an unset field (as in TOML, which has none): drop those keys."""
+    if isinstance(v, dict):
+        return {k: _drop_nulls(x) for k, x in v.items() if x is not None}
+    if isinstance(v, list):
+        return [_drop_nulls(x) for x in v]
+    return v
+
+
+def load_run(run_dir: Path) -> tuple[Scenario, str, dict[str, np.ndarray]]:
+    """The Scenario, the backend spec and the trace columns (S, N) of a run folder; raises
+    ConfigError."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(str(run_dir), "", "no such run folder (expected trace.csv, summary.json)")
+    source = run_dir / "summary.json"
+    data = _read_json(source)
+    sc = validate(_drop_nulls(data["scenario"]), str(source))
+    return sc, str(data.get("backend", "?")), _read_trace(run_dir / "trace.csv", sc.n_robots)
+
+
+def animate_run(run_dir: Path, out: Path, fps: int = 20, max_frames: int = 200) -> Path:
+    """Write a GIF of a run folder (trace.csv, summary.json) to out and return its path.
+
+    At most max_frames frames, evenly spaced over the run's steps, played at fps frames/s.
+    """
+    sc, backend, tr = load_run(run_dir)
+    S, N = tr["t"].shape
+    frames = np.unique(np.linspace(0, S - 1, min(S, max_frames)).round().astype(int))
+    q = np.stack([tr["q1"], tr["q2"]], axis=-1)  # (S, N, 2) [rad]
+    ee = np.stack([tr["x"], tr["y"]], axis=-1)  # (S, N, 2) [m]
+    colors = [color(i) for i in range(N)]
+
+    fig = Figure(figsize=(6.0, 4.0), layout="constrained")
+    ax = fig.subplots()
+    for i in range(N):
+        ax.plot(
+            tr["x_ref"][:, i],
+            tr["y_ref"][:, i],
+            "--",
+            color="k",
+            lw=1,
+            label="reference" if i == 0 else None,
+        )
+    trails = [
+        ax.plot([], [], "-", color=c, lw=1.4, label=f"robot {i}")[0] for i, c in enumerate(colors)
+    ]
+    robots = Robots(ax, sc.arms, q[0], colors)
+    points = np.concatenate([sc.arms.forward(q[k]).points.reshape(-1, 2) for k in frames])
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    pad = 0.05 * (hi - lo).max()
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + 3 * pad)  # room for the clock and the legend
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="x-small", loc="upper right")
+    ax.set_title(f"{sc.name}, model {sc.model}, backend {backend}")
+    clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top")
+    fig.draw_without_rendering()  # lay out once: the frames move artists, not the axes
+    fig.set_layout_engine("none")
+
+    def draw(k: int) -> list:
+        for i, trail in enumerate(trails):
+            trail.set_data(ee[: k + 1, i, 0], ee[: k + 1, i, 1])
+        clock.set_text(f"t = {tr['t'][k, 0]:.2f} s")
+        return [*robots.update(q[k]), *trails, clock]
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(
+        out, writer=PillowWriter(fps=fps), dpi=DPI
+    )
+    return out

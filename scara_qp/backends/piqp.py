@@ -1,0 +1,149 @@
+"""PIQP (proximal interior point) through its own API, the solver kept across steps.
+
+PIQP form: min 1/2 x^T P x + c^T x s.t. G x <= h_u, x_l <= x <= x_u (no equalities, no h_l).
+- dense (default): piqp.DenseSolver on the present rows; the solver is updated in place while m
+  stays the same (a dense solver has no pattern to keep) and set up afresh when m changes.
+- sparse = true: piqp.SparseSolver with every candidate row (R) in a fixed CSC pattern; an absent
+  row gets zero values and h_u = ABSENT_H (what PIQP itself does to a row with infinite bounds),
+  so every step is an update of values and the symbolic factorisation is kept. P is the upper
+  triangle of H (PIQP reads only that). Rebuilt when n or the candidate table changes.
+PIQP is an interior-point method: it starts from its own initial point every solve, so there is
+no warm start option. Its result arrays are views into the solver's memory: they are copied.
+
+Duals: z = result.z_u (rows), z_box = result.z_bu - result.z_bl. solver_time is PIQP's
+info.run_time (setup or update plus solve; compute_timings is switched on for it).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..problem import QP
+from . import register
+from .base import EPS, Backend, Option, Solution, Status, failed
+from .daqp import block_slots
+from .osqp import candidate_matrix, same_pattern, triu_blocks, triu_values
+
+# Every piqp.Status member (piqp 0.7), by name.
+STATUS = {
+    "PIQP_SOLVED": Status.SOLVED,
+    "PIQP_MAX_ITER_REACHED": Status.MAX_ITER,
+    "PIQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+    "PIQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
+    "PIQP_NUMERICS": Status.FAILED,
+    "PIQP_UNSOLVED": Status.FAILED,
+    "PIQP_INVALID_SETTINGS": Status.FAILED,
+}
+
+ABSENT_H = 1.0  # h_u of an absent (all-zero) candidate row: 0 <= 1 always holds
+
+
+@register
+class PIQP(Backend):
+    """PIQP 0.7; eps sets eps_abs, eps_rel, eps_duality_gap_abs and eps_duality_gap_rel."""
+
+    name = "piqp"
+    package = "piqp"
+    options = {
+        "eps": EPS,
+        "sparse": Option(bool, False, "SparseSolver on all candidate rows (False: DenseSolver)"),
+        "max_iter": Option(int, 250, "interior-point iteration limit (PIQP's default 250)"),
+    }
+
+    def __init__(self, **options: Any) -> None:
+        super().__init__(**options)
+        self.reset()
+
+    def reset(self) -> None:
+        self._solver: Any = None
+        self._candidates: np.ndarray | None = None
+        self._n = self._m = 0  # the sizes the solver was set up for
+
+    def _new_solver(self) -> Any:
+        import piqp
+
+        solver = piqp.SparseSolver() if self.settings["sparse"] else piqp.DenseSolver()
+        s, eps = solver.settings, self.settings["eps"]
+        s.verbose = False
+        s.compute_timings = True
+        s.max_iter = self.settings["max_iter"]
+        if eps is not None:
+            s.eps_abs = s.eps_rel = s.eps_duality_gap_abs = s.eps_duality_gap_rel = eps
+        return solver
+
+    def _setup_tables(self, qp: QP) -> None:
+        """Index tables and buffers of a scenario; drops the solver."""
+        n, R = qp.n, qp.n_candidates
+        self._solver, self._candidates, self._n = None, qp.candidates, n
+        if self.settings["sparse"]:
+            self._P = triu_blocks(qp.H_blocks)
+            self._G, slots = candidate_matrix(qp.candidates, n, sp.csc_matrix((0, n)))
+            self._slots_i, self._slots_j = slots[:, :2].copy(), slots[:, 2:].copy()
+            self._hu = np.empty(R)
+        else:
+            cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
+            self._cols_i, self._cols_j = cols[:, :2].copy(), cols[:, 2:].copy()
+            self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
+
+    def _solve_dense(self, qp: QP) -> Any:
+        n, m = qp.n, qp.m
+        self._H.reshape(-1)[self._hslots] = qp.H_blocks.reshape(-1)  # symmetric: C = F order
+        Gt = np.zeros(n * m)  # G = Gt.T, Fortran-ordered (m, n) as DenseSolver takes it
+        rows = np.arange(m)[:, None]
+        Gt[m * self._cols_i[qp.row_id] + rows] = qp.a_i
+        Gt[m * self._cols_j[qp.row_id] + rows] = qp.a_j
+        Gt = Gt.reshape(n, m)
+        if self._solver is None or m != self._m:  # a dense solver keeps its sizes, not a pattern
+            self._solver, self._m = self._new_solver(), m
+            self._solver.setup(self._H, qp.f, None, None, Gt.T, None, qp.h, qp.lb, qp.ub)
+        else:
+            self._solver.update(P=self._H, c=qp.f, G=Gt.T, h_u=qp.h, x_l=qp.lb, x_u=qp.ub)
+        return self._solver
+
+    def _solve_sparse(self, qp: QP) -> Any:
+        Gx = self._G.data
+        if qp.m == qp.n_candidates:  # nothing culled: row_id is the identity
+            Gx[self._slots_i], Gx[self._slots_j] = qp.a_i, qp.a_j
+            self._hu[:] = qp.h
+        else:
+            Gx.fill(0.0)
+            Gx[self._slots_i[qp.row_id]], Gx[self._slots_j[qp.row_id]] = qp.a_i, qp.a_j
+            self._hu.fill(ABSENT_H)
+            self._hu[qp.row_id] = qp.h
+        self._P.data = triu_values(qp.H_blocks)
+        if self._solver is None:
+            self._solver = self._new_solver()
+            self._solver.setup(self._P, qp.f, None, None, self._G, None, self._hu, qp.lb, qp.ub)
+        else:
+            self._solver.update(
+                P=self._P, c=qp.f, G=self._G, h_u=self._hu, x_l=qp.lb, x_u=qp.ub
+            )
+        return self._solver
+
+    def solve(self, qp: QP) -> Solution:
+        sparse = self.settings["sparse"]
+        if qp.n != self._n or not same_pattern(self._candidates, qp):
+            self._setup_tables(qp)
+        try:
+            solver = self._solve_sparse(qp) if sparse else self._solve_dense(qp)
+            status = STATUS.get(solver.solve().name, Status.FAILED)
+        except ValueError:  # data PIQP refuses at setup or update: start afresh next step
+            self.reset()
+            return failed(qp)
+        res = solver.result
+        info = res.info
+        x = np.array(res.x)
+        if status is Status.INFEASIBLE or not np.isfinite(x).all():
+            return failed(qp, status if status is Status.INFEASIBLE else Status.FAILED, info.iter)
+        z = res.z_u[qp.row_id] if sparse else np.array(res.z_u)
+        return Solution(
+            x=x,
+            z=z,
+            z_box=res.z_bu - res.z_bl,
+            status=status,
+            iterations=int(info.iter),
+            solver_time=float(info.run_time),
+        )

@@ -1,0 +1,202 @@
+"""Run a sweep: accuracy runs (optionally in parallel), timing runs serially, one tidy table.
+
+summary.csv has one row per Task (scenario, model, backend spec, profile, repeat) with every
+metric. It is rewritten atomically after each finished row, so an interrupted sweep resumes
+where it stopped; a file that does not parse as this table is reported, never appended to.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .backends import PROFILES, make_backend
+from .errors import ScaraQPError
+from .metrics import summarize
+from .outputs import atomic_write
+from .scenario import load
+from .simulate import Trace, simulate
+from .sweep import Sweep, Task
+
+KEY_COLUMNS = ["group", "scenario", "model", "backend", "profile", "repeat"]
+SHIFT_US = 10.0  # shift of the shifted geometric mean of solve times [us] (as qpbenchmark)
+# A step succeeds when the backend said solved and its residuals are under the profile's check.
+CHECK_TOL = {"default": 1e-6, "high": 1e-8, "low": 1e-3}
+
+
+class ResultsError(ScaraQPError):
+    """An existing results file that is not a summary table of this sweep."""
+
+
+def task_backend(task: Task):
+    """The backend of a task with its profile applied where the backend has a tolerance knob."""
+    backend = make_backend(task.backend)
+    eps = PROFILES[task.profile]
+    if eps is not None and "eps" in backend.options and backend.settings["eps"] is None:
+        backend = make_backend(task.backend, eps=eps)
+    return backend
+
+
+def step_success(trace: Trace, tol: float) -> np.ndarray:
+    """(S,) bool: status solved (tracking counts by residuals alone) and residuals under tol.
+    A backend that reports no duals is judged by status and primal residual."""
+    said = np.isin(trace.status.astype(str), ["solved", "tracking"])
+    primal = np.nan_to_num(trace.primal, nan=np.inf) <= tol
+    dual = np.where(np.isnan(trace.dual), True, trace.dual <= tol)
+    return said & primal & dual & (trace.fallback == 0)
+
+
+def shifted_geomean(values: np.ndarray, shift: float) -> float:
+    """exp(mean(log(v + shift))) - shift over finite values (nan if none)."""
+    v = values[np.isfinite(values)]
+    return float(np.exp(np.mean(np.log(v + shift))) - shift) if v.size else math.nan
+
+
+def execute(task: Task, duration: float | None, keep_dir: str | None) -> dict[str, Any]:
+    """Simulate one task and return its summary row. Failures are data: a run that raises
+    becomes a row with error set, never a crash of the sweep."""
+    row: dict[str, Any] = {c: getattr(task, c) for c in KEY_COLUMNS}
+    row["timing_valid"] = not task.accuracy
+    try:
+        overrides = list(task.overrides) + ([f"duration={duration!r}"] if duration else [])
+        sc = load(task.scenario, overrides, task.model)
+        backend = task_backend(task)
+        trace = simulate(sc, backend, reference=task.accuracy)
+    except Exception as e:  # noqa: BLE001 - recorded in the row
+        row["error"] = f"{type(e).__name__}: {e}"
+        return row
+    m = summarize(trace)
+    ok = step_success(trace, CHECK_TOL[task.profile])
+    row |= {k: v for k, v in m.items()}
+    row |= {
+        "error": "",
+        "spec": backend.spec,
+        "n_robots": sc.n_robots,
+        "success_rate": float(ok.mean()),
+        "solve_us_sgm": shifted_geomean(trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US),
+        "eps_applied": "eps" in backend.options,
+    }
+    if keep_dir is not None:
+        save_trace(trace, Path(keep_dir) / f"{_slug(task.key)}.npz")
+    return row
+
+
+def _slug(key: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_.=" else "_" for c in key)
+
+
+def save_trace(trace: Trace, path: Path) -> None:
+    """The arrays the figures need (float32), for redrawing without re-simulating."""
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf, t=trace.t, q=trace.q.astype(np.float32), ee=trace.ee.astype(np.float32),
+        ref=trace.ref.astype(np.float32), solve_us=(trace.solve_ns / 1e3).astype(np.float32),
+        min_point_distance=trace.min_point_distance, min_link_clearance=trace.min_link_clearance,
+        max_multiplier=trace.max_multiplier.astype(np.float32), scenario=trace.scenario.to_toml(),
+        backend=trace.backend,
+    )
+    atomic_write(path, buf.getvalue())
+
+
+def read_results(path: Path) -> pd.DataFrame:
+    """The finished rows of an earlier (maybe interrupted) sweep; an empty table if none."""
+    if not path.exists():
+        return pd.DataFrame(columns=KEY_COLUMNS)
+    try:
+        df = pd.read_csv(path, keep_default_na=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
+        raise ResultsError(
+            f"{path}: not a readable results table ({e}); move it away or pick another --out"
+        ) from None
+    missing = [c for c in KEY_COLUMNS + ["error"] if c not in df.columns]
+    if missing:
+        raise ResultsError(
+            f"{path}: corrupted results table (no column {missing[0]!r}); move it away or pick "
+            "another --out"
+        )
+    if df[KEY_COLUMNS].isna().any().any():
+        raise ResultsError(f"{path}: corrupted results table (a row with empty key fields)")
+    return df
+
+
+def _key(row: dict[str, Any] | pd.Series) -> str:
+    return "|".join(str(row[c]) for c in ["scenario", "model", "backend", "profile", "repeat"])
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: Path,
+    *,
+    quick: bool = False,
+    workers: int = 1,
+    scheduler: str | None = None,
+    keep_traces: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> pd.DataFrame:
+    """Run every unfinished task of the sweep into out/summary.csv and return the table.
+
+    Accuracy runs (repeat 0) go to a process pool of `workers` (or the Dask cluster at
+    `scheduler`); timing runs (repeat >= 1) run afterwards one at a time in this process.
+    """
+    path = out / "summary.csv"
+    done = read_results(path)
+    finished = {_key(r) for _, r in done.iterrows()}
+    todo = [t for t in sweep.tasks if t.key not in finished]
+    rows = done.to_dict("records")
+    duration = sweep.quick_duration if quick else None
+    keep = str(out / "runs") if keep_traces else None
+    total, count = len(sweep.tasks), len(finished)
+
+    def record(row: dict[str, Any]) -> None:
+        nonlocal count
+        rows.append(row)
+        count += 1
+        _write(rows, path)
+        if progress is not None:
+            progress(count, total)
+
+    accuracy = [t for t in todo if t.accuracy]
+    timing = [t for t in todo if not t.accuracy]
+    for row in _parallel(accuracy, duration, keep, workers, scheduler):
+        record(row)
+    for task in timing:
+        record(execute(task, duration, keep))
+    return _ordered(pd.DataFrame(rows), sweep)
+
+
+def _parallel(
+    tasks: list[Task], duration: float | None, keep: str | None, workers: int, scheduler: str | None
+) -> Iterable[dict[str, Any]]:
+    if scheduler:
+        from .distributed import run_on_cluster
+
+        yield from run_on_cluster(tasks, duration, keep, scheduler)
+    elif workers > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(execute, t, duration, keep) for t in tasks]
+            for f in as_completed(futures):
+                yield f.result()
+    else:
+        for t in tasks:
+            yield execute(t, duration, keep)
+
+
+def _ordered(df: pd.DataFrame, sweep: Sweep) -> pd.DataFrame:
+    """Rows in the sweep's task order (deterministic whatever order they finished in)."""
+    order = {t.key: k for k, t in enumerate(sweep.tasks)}
+    df = df.assign(_order=[order.get(_key(r), len(order)) for _, r in df.iterrows()])
+    return df.sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True)
+
+
+def _write(rows: list[dict[str, Any]], path: Path) -> None:
+    df = pd.DataFrame(rows)
+    cols = KEY_COLUMNS + [c for c in df.columns if c not in KEY_COLUMNS]
+    atomic_write(path, df[cols].to_csv(index=False, float_format="%.10g"))

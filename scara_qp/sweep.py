@@ -1,0 +1,137 @@
+"""Sweep files: groups of scenarios x models x backend specs x settings profiles x repeats."""
+
+from __future__ import annotations
+
+import itertools
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from . import schema as s
+from .backends import PROFILES, available, make_backend
+from .errors import ConfigError, ScaraQPError
+from .scenario import MODELS, load
+
+
+@dataclass(frozen=True)
+class Task:
+    """One closed-loop run of a sweep: a row of summary.csv."""
+
+    group: str
+    scenario: str
+    model: str
+    backend: str
+    profile: str
+    repeat: int
+    overrides: tuple[str, ...]
+
+    @property
+    def key(self) -> str:
+        return "|".join([self.scenario, self.model, self.backend, self.profile, str(self.repeat)])
+
+    @property
+    def accuracy(self) -> bool:
+        """Repeat 0 also solves the reference QP every step: its timings are not reported."""
+        return self.repeat == 0
+
+
+def _strings(v: Any, src: str, field: str) -> list[str]:
+    if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
+        raise ConfigError(src, field, f"must be a non-empty list of strings, got {v!r}")
+    return v
+
+
+def _opt_strings(v: Any, src: str, field: str) -> list[str]:
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise ConfigError(src, field, f"must be a list of strings, got {v!r}")
+    return v
+
+
+def _positive_int(v: Any, src: str, field: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ConfigError(src, field, f"must be an integer >= 1, got {v!r}")
+    return v
+
+
+TOP = {
+    "name": (s.text, "sweep"),
+    "repeats": (_positive_int, 3),
+    "quick_duration": (s.number(positive=True), 0.5),
+    "group": (lambda v, src, f: v, s.REQUIRED),
+}
+GROUP = {
+    "label": (s.text, s.REQUIRED),
+    "scenarios": (_strings, s.REQUIRED),
+    "models": (_strings, ["points"]),
+    "backends": (_strings, ["all"]),
+    "profiles": (_strings, ["default"]),
+    "set": (_opt_strings, []),
+}
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    repeats: int
+    quick_duration: float
+    tasks: tuple[Task, ...]
+    source: str
+
+
+def default_path() -> str:
+    return str(resources.files("scara_qp") / "sweeps" / "default.toml")
+
+
+def all_backends() -> list[str]:
+    """'all' in a sweep: every installed registry backend."""
+    return available()
+
+
+def read_sweep(path: str | None = None) -> Sweep:
+    """Load and validate a sweep file (default: the packaged default sweep). Every scenario and
+    backend spec is checked before anything runs."""
+    src = path or default_path()
+    p = Path(src)
+    if not p.is_file():
+        raise ConfigError(src, "", "no such sweep file")
+    try:
+        raw = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(src, "", f"TOML syntax error: {e}") from None
+    top = s.table(raw, TOP, src, "")
+    if not isinstance(top["group"], list) or not top["group"]:
+        raise ConfigError(src, "group", "must be a non-empty array of tables [[group]]")
+    tasks: list[Task] = []
+    for g, group_raw in enumerate(top["group"]):
+        where = f"group[{g}]"
+        group = s.table(group_raw, GROUP, src, where)
+        for k, model in enumerate(group["models"]):
+            if model not in MODELS:
+                raise ConfigError(src, f"{where}.models[{k}]", f"must be one of {', '.join(MODELS)}")
+        for k, prof in enumerate(group["profiles"]):
+            if prof not in PROFILES:
+                raise ConfigError(
+                    src, f"{where}.profiles[{k}]", f"must be one of {', '.join(PROFILES)}"
+                )
+        backends = [b for spec in group["backends"] for b in (all_backends() if spec == "all" else [spec])]
+        for k, spec in enumerate(backends):
+            try:
+                make_backend(spec)
+            except ScaraQPError as e:
+                raise ConfigError(src, f"{where}.backends", str(e)) from None
+        for k, name in enumerate(group["scenarios"]):
+            try:
+                load(name, group["set"])
+            except ScaraQPError as e:
+                raise ConfigError(src, f"{where}.scenarios[{k}]", str(e)) from None
+        for scen, model, spec, prof, rep in itertools.product(
+            group["scenarios"], group["models"], backends, group["profiles"], range(top["repeats"])
+        ):
+            tasks.append(Task(group["label"], scen, model, spec, prof, rep, tuple(group["set"])))
+    keys = [t.key for t in tasks]
+    dupes = {k for k in keys if keys.count(k) > 1}
+    if dupes:
+        raise ConfigError(src, "group", f"the same run appears twice: {sorted(dupes)[0]}")
+    return Sweep(top["name"], top["repeats"], top["quick_duration"], tuple(tasks), src)

@@ -2,21 +2,23 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
 from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.artist import Artist
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from .errors import ConfigError
-from .plots import Robots, color
+from .plots import Robots, color, references
 from .scenario import Scenario, validate
 
 TRACE_FIELDS = ("step", "t", "robot", "q1", "q2", "x", "y", "x_ref", "y_ref")
-DPI = 90  # GIF frames are smaller than the PNG figures
+DPI = 90  # [dots/in] GIF frames are smaller than the PNG figures
 
 
 def _read_json(path: Path) -> dict:
@@ -43,20 +45,16 @@ def _read_trace(path: Path, n_robots: int) -> dict[str, np.ndarray]:
     if missing:
         raise ConfigError(str(path), missing[0], f"column missing; needs {', '.join(TRACE_FIELDS)}")
     table = table.sort_values(["step", "robot"])
-    if table.empty or len(table) % n_robots or set(table["robot"]) != set(range(n_robots)):
+    robot = table["robot"].to_numpy()
+    if (
+        not robot.size
+        or robot.size % n_robots
+        or (robot != np.resize(np.arange(n_robots), robot.size)).any()
+    ):
         raise ConfigError(
             str(path), "robot", f"needs one row per step for each of {n_robots} robots"
         )
     return {c: table[c].to_numpy(float).reshape(-1, n_robots) for c in TRACE_FIELDS}
-
-
-def _drop_nulls(v: Any) -> Any:
-    """JSON null means an unset field (as in TOML, which has none): drop those keys."""
-    if isinstance(v, dict):
-        return {k: _drop_nulls(x) for k, x in v.items() if x is not None}
-    if isinstance(v, list):
-        return [_drop_nulls(x) for x in v]
-    return v
 
 
 def load_run(run_dir: Path) -> tuple[Scenario, str, dict[str, np.ndarray]]:
@@ -67,8 +65,24 @@ def load_run(run_dir: Path) -> tuple[Scenario, str, dict[str, np.ndarray]]:
         raise ConfigError(str(run_dir), "", "no such run folder (expected trace.csv, summary.json)")
     source = run_dir / "summary.json"
     data = _read_json(source)
-    sc = validate(_drop_nulls(data["scenario"]), str(source))
+    sc = validate(data["scenario"], str(source))
     return sc, str(data.get("backend", "?")), _read_trace(run_dir / "trace.csv", sc.n_robots)
+
+
+def _freeze(fig: Figure, ax: Axes, moving: list[Artist]) -> None:
+    """Render everything but `moving` once into a background image and hide it, so that each
+    frame draws only the moving artists (ticks, labels and legend cost most of a frame)."""
+    fig.draw_without_rendering()  # lay out once: the frames move artists, not the axes
+    fig.set_layout_engine("none")
+    for artist in moving:
+        artist.set_visible(False)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="rgba", dpi=DPI)
+    width, height = fig.canvas.get_width_height()  # [px] at the figure's dpi, DPI
+    background = np.frombuffer(buffer.getbuffer(), np.uint8).reshape(height, width, 4)
+    for artist in [*fig.get_children(), *ax.get_children()]:
+        artist.set_visible(artist is ax or artist in moving)
+    fig.figimage(background, origin="upper", zorder=-1)
 
 
 def animate_run(run_dir: Path, out: Path, fps: int = 20, max_frames: int = 200) -> Path:
@@ -83,17 +97,9 @@ def animate_run(run_dir: Path, out: Path, fps: int = 20, max_frames: int = 200) 
     ee = np.stack([tr["x"], tr["y"]], axis=-1)  # (S, N, 2) [m]
     colors = [color(i) for i in range(N)]
 
-    fig = Figure(figsize=(6.0, 4.0), layout="constrained")
+    fig = Figure(figsize=(6.0, 4.0), dpi=DPI, layout="constrained")
     ax = fig.subplots()
-    for i in range(N):
-        ax.plot(
-            tr["x_ref"][:, i],
-            tr["y_ref"][:, i],
-            "--",
-            color="k",
-            lw=1,
-            label="reference" if i == 0 else None,
-        )
+    references(ax, np.stack([tr["x_ref"], tr["y_ref"]], axis=-1))
     trails = [
         ax.plot([], [], "-", color=c, lw=1.4, label=f"robot {i}")[0] for i, c in enumerate(colors)
     ]
@@ -110,8 +116,7 @@ def animate_run(run_dir: Path, out: Path, fps: int = 20, max_frames: int = 200) 
     ax.legend(fontsize="x-small", loc="upper right")
     ax.set_title(f"{sc.name}, model {sc.model}, backend {backend}")
     clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top")
-    fig.draw_without_rendering()  # lay out once: the frames move artists, not the axes
-    fig.set_layout_engine("none")
+    _freeze(fig, ax, [*robots.artists, *trails, clock])
 
     def draw(k: int) -> list:
         for i, trail in enumerate(trails):

@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import segment_closest
+from .geometry import closest_params
+from .jit import njit
 from .kinematics import Arms, Pose
 
 if TYPE_CHECKING:
@@ -43,30 +44,56 @@ def metric_pairs(arms: Arms) -> np.ndarray:
     return np.stack([i[keep], j[keep]], axis=1)
 
 
-def point_distances(pose: Pose, pairs: np.ndarray) -> np.ndarray:
-    """(P, 9) [m] distances between critical points a of robot i and b of robot j."""
-    pa = pose.points[pairs[:, 0]][:, POINT_PAIRS[:, 0]]
-    pb = pose.points[pairs[:, 1]][:, POINT_PAIRS[:, 1]]
-    return np.linalg.norm(pa - pb, axis=-1)
+@njit
+def _pair_distances(P, pairs, points, links):
+    """Fill points (M, 9) and links (M, 4) [m] for the robot pairs (M, 2) at critical points P."""
+    for p in range(pairs.shape[0]):
+        i, j = pairs[p, 0], pairs[p, 1]
+        for k in range(9):
+            a, b = k // 3, k % 3
+            points[p, k] = np.hypot(P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1])
+        for k in range(4):
+            a, b = k // 2, k % 2
+            s, t = closest_params(
+                P[i, a, 0],
+                P[i, a, 1],
+                P[i, a + 1, 0],
+                P[i, a + 1, 1],
+                P[j, b, 0],
+                P[j, b, 1],
+                P[j, b + 1, 0],
+                P[j, b + 1, 1],
+            )
+            dx = (
+                (1 - s) * P[i, a, 0]
+                + s * P[i, a + 1, 0]
+                - (1 - t) * P[j, b, 0]
+                - t * P[j, b + 1, 0]
+            )
+            dy = (
+                (1 - s) * P[i, a, 1]
+                + s * P[i, a + 1, 1]
+                - (1 - t) * P[j, b, 1]
+                - t * P[j, b + 1, 1]
+            )
+            links[p, k] = np.hypot(dx, dy)
 
 
-def link_distances(pose: Pose, pairs: np.ndarray) -> np.ndarray:
-    """(P, 4) [m] segment-to-segment distances between link a of robot i and link b of robot j."""
-    pi, pj = pose.points[pairs[:, 0]], pose.points[pairs[:, 1]]
-    la, lb = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
-    return segment_closest(pi[:, la], pi[:, la + 1], pj[:, lb], pj[:, lb + 1])[4]
+def pair_distances(pose: Pose, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(M, 9) critical-point distances (a of robot i, b of robot j, in POINT_PAIRS order) and
+    (M, 4) link-to-link segment distances (LINK_PAIRS order) [m] of the robot pairs (M, 2)."""
+    points, links = np.empty((len(pairs), 9)), np.empty((len(pairs), 4))
+    _pair_distances(pose.points, pairs, points, links)
+    return points, links
 
 
-def min_point_distance(pose: Pose, pairs: np.ndarray) -> float:
-    """The paper's d_min [m]: minimum over critical-point pairs of different robots."""
-    return float(point_distances(pose, pairs).min()) if len(pairs) else np.inf
-
-
-def min_link_clearance(pose: Pose, pairs: np.ndarray, link_radius: float) -> float:
-    """Minimum link-to-link distance minus 2 link_radius [m] (inf if N = 1)."""
+def min_distances(pose: Pose, pairs: np.ndarray, link_radius: float) -> tuple[float, float]:
+    """The paper's d_min (minimum critical-point distance between robots) and the minimum link
+    clearance (segment distance minus 2 link_radius) [m]; inf for fewer than two robots."""
     if not len(pairs):
-        return np.inf
-    return float(link_distances(pose, pairs).min()) - 2.0 * link_radius
+        return np.inf, np.inf
+    points, links = pair_distances(pose, pairs)
+    return float(points.min()), float(links.min()) - 2.0 * link_radius
 
 
 def guarded_distance(scenario: Scenario, q: np.ndarray) -> tuple[float, int, int]:
@@ -75,10 +102,10 @@ def guarded_distance(scenario: Scenario, q: np.ndarray) -> tuple[float, int, int
     pairs = metric_pairs(scenario.arms)
     if not len(pairs):
         return np.inf, -1, -1
-    pose = scenario.arms.forward(q)
+    points, links = pair_distances(scenario.arms.forward(q), pairs)
     if scenario.model == "capsules":
-        per_pair = link_distances(pose, pairs).min(axis=1) - 2.0 * scenario.link_radius
+        per_pair = links.min(axis=1) - 2.0 * scenario.link_radius
     else:
-        per_pair = point_distances(pose, pairs)[:, 1:].min(axis=1)  # base-base is not guarded
+        per_pair = points[:, 1:].min(axis=1)  # base-base is not guarded
     k = int(np.argmin(per_pair))
     return float(per_pair[k]), int(pairs[k, 0]), int(pairs[k, 1])

@@ -35,10 +35,22 @@ def color(k: int) -> str:
     return f"C{k % 10}"
 
 
+ARM_STYLE: dict[str, Any] = {
+    "lw": 3.5,
+    "marker": "o",
+    "ms": 4,
+    "mfc": "k",
+    "mec": "k",
+    "solid_capstyle": "round",
+    "zorder": 3,
+}
+
+
 class Robots:
     """Artists of N arms on one axes: links as thick lines, joints as dots, bases as squares.
 
-    Drawn at joint angles q (N, 2) [rad]; `update` moves them (for animations).
+    Drawn at joint angles q (N, 2) [rad]; `update` moves them (for animations); `artists`
+    are all of them.
     """
 
     def __init__(
@@ -47,22 +59,11 @@ class Robots:
         self.arms = arms
         pts = arms.forward(q).points
         self.links = [
-            ax.plot(
-                p[:, 0],
-                p[:, 1],
-                "-o",
-                color=c,
-                lw=3.5,
-                ms=4,
-                mfc="k",
-                mec="k",
-                alpha=alpha,
-                solid_capstyle="round",
-                zorder=3,
-            )[0]
+            ax.plot(*p.T, color=c, alpha=alpha, **ARM_STYLE)[0]
             for p, c in zip(pts, colors, strict=True)
         ]
-        ax.plot(*arms.bases.T, "s", color="k", ms=7, alpha=alpha, zorder=4)
+        bases = ax.plot(*arms.bases.T, "s", color="k", ms=7, alpha=alpha, zorder=4)[0]
+        self.artists: list[Line2D] = [*self.links, bases]
 
     def update(self, q: np.ndarray) -> list[Line2D]:
         """Move the arms to q (N, 2) [rad]; returns the changed artists."""
@@ -96,17 +97,12 @@ def _styles(k: int, overlaid: bool) -> list[dict[str, Any]]:
     return [{"color": color(i), "lw": float(w)} for i, w in enumerate(widths)]
 
 
-def _references(ax: Axes, trace: Trace) -> None:
-    """The reference paths r_d(t) of every robot, dashed black over the paths, one legend entry."""
-    for i in range(trace.scenario.n_robots):
-        ax.plot(
-            *trace.ref[:, i].T,
-            "--",
-            color="k",
-            lw=1,
-            zorder=2.5,
-            label="reference" if i == 0 else None,
-        )
+def references(ax: Axes, ref: np.ndarray) -> None:
+    """Reference paths ref (S, N, 2) [m] of N robots, dashed black over the end-effector paths,
+    one legend entry."""
+    for i in range(ref.shape[1]):
+        label = "reference" if i == 0 else None
+        ax.plot(*ref[:, i].T, "--", color="k", lw=1, zorder=2.5, label=label)
 
 
 def _paths(ax: Axes, trace: Trace, styles: Sequence[dict], labels: Sequence[str | None]) -> None:
@@ -199,12 +195,10 @@ def paper_panels(trace: Trace, path: Path) -> Path:
     steps = _snapshots(trace)
     for k, alpha in zip(steps, np.linspace(0.2, 0.8, steps.size), strict=True):
         Robots(ax, sc.arms, trace.q[k], [s["color"] for s in robots], alpha=alpha)
-    _references(ax, trace)
+    references(ax, trace.ref)
     _paths(ax, trace, robots, [f"robot {i}" for i in range(n)])
     times = ", ".join(f"{trace.t[k]:.3g}" for k in steps)
-    ax.plot(
-        [], [], "-o", color="grey", lw=3, ms=4, mfc="k", mec="k", label=f"arms at t = {times} s"
-    )
+    ax.plot([], [], color="grey", label=f"arms at t = {times} s", **ARM_STYLE)
     ax.legend(fontsize="x-small")
     _workspace(ax)
     one = {trace.backend: trace}
@@ -224,7 +218,7 @@ def compare_panels(traces: dict[str, Trace], path: Path) -> Path:
     fig, (top, bottom) = _four_panels(f"{_describe(first)}: {len(traces)} backends")
     ax = top[0]
     Robots(ax, first.scenario.arms, first.q[0], ["0.6"] * n, alpha=0.5)
-    _references(ax, first)
+    references(ax, first.ref)
     for (label, trace), style in zip(traces.items(), styles, strict=True):
         _paths(ax, trace, [style] * n, [label] + [None] * (n - 1))
     ax.legend(fontsize="x-small")
@@ -265,6 +259,8 @@ def runtime_distribution(times: dict[str, np.ndarray], path: Path, title: str) -
     samples = {k: np.asarray(v, dtype=float) for k, v in times.items()}
     samples = {k: v[np.isfinite(v) & (v > 0)] for k, v in samples.items()}
     samples = {k: v for k, v in samples.items() if v.size}
+    if not samples:
+        raise ValueError("runtime_distribution: no backend has a positive finite time")
     names = sorted(samples, key=lambda k: np.median(samples[k]), reverse=True)
     data = [samples[k] for k in names]
     fig = Figure(figsize=(COLUMN * 1.6, 1.2 + 0.42 * len(names)), layout="constrained")

@@ -228,7 +228,8 @@ def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
     n = table.shape[0]
     P, J = np.empty((n, 3, 2)), np.zeros((n, 3, 2, 2))
     _forward(table[:, BASE], table[:, LINKS], q, P, J)
-    r_d, rdot_d = np.empty((1, n, 2)), np.empty((1, n, 2))
+    r_d, rdot_d, ts = np.empty((1, n, 2)), np.empty((1, n, 2)), np.empty((1, n))
+    ts[:] = t
     _evaluate(
         table[:, CENTER],
         table[:, RADIUS],
@@ -236,7 +237,7 @@ def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
         table[:, PHASE],
         table[:, SWEEP],
         table[:, PERIOD],
-        np.array([t]),
+        ts,
         r_d,
         rdot_d,
     )

@@ -66,9 +66,9 @@ def _trace_of(out: Path, scenario: str, model: str, backend: str, profile: str, 
     return load_trace(path) if path.exists() else None
 
 
-def figures(df: pd.DataFrame, out: Path) -> list[Path]:
-    """Paper panels per (scenario, model, backend), backend overlays, the k0 comparison and the
-    runtime distributions, from the traces the sweep kept in out/runs."""
+def figures(df: pd.DataFrame, out: Path, per_backend: bool = True) -> list[Path]:
+    """Backend overlays, the k0 comparison, the runtime distributions and (per_backend) the
+    paper's panels for every (scenario, model, backend), from the traces kept in out/runs."""
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     made: list[Path] = []
@@ -80,7 +80,9 @@ def figures(df: pd.DataFrame, out: Path) -> list[Path]:
             if tr is None:
                 continue
             traces[backend] = tr
-            made.append(plots.paper_panels(tr, figdir / f"{_slug(f'{scen}_{model}_{backend}')}.png"))
+            if per_backend:
+                name = _slug(f"{scen}_{model}_{backend}")
+                made.append(plots.paper_panels(tr, figdir / f"{name}.png"))
         if len(traces) > 1:
             made.append(plots.compare_panels(traces, figdir / f"{scen}_{model}_compare.png"))
         times = {}
@@ -122,7 +124,7 @@ def write_report(df: pd.DataFrame, sweep: Sweep, out: Path, env: dict[str, Any])
     atomic_write(out / "summary.md", "\n".join(t.markdown() for t in tables))
     atomic_write(out / "summary.tex", "\n".join(t.latex() for t in tables))
     atomic_write(out / "environment.json", json.dumps(env, indent=2) + "\n")
-    made = figures(df, out)
+    made = figures(df, out, per_backend=not env.get("quick"))
     head = README_HEAD.format(
         mode=f"sweep {sweep.name}" + (", --quick" if env.get("quick") else ""),
         commit=env.get("commit"), dirty=" (with uncommitted changes)" if env.get("dirty") else "",

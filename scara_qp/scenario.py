@@ -147,8 +147,7 @@ def validate(raw: dict[str, Any], src: str) -> Scenario:
         robots.append(robot)
     n = len(robots)
     top.update(safety=safety, control=control, robots=robots)
-    if top["name"] is None:
-        top["name"] = Path(src).stem
+    top.setdefault("name", Path(src).stem)
 
     arms = Arms(np.array([r["base"] for r in robots]), np.array([r["links"] for r in robots]))
     _check_distinct_bases(arms, src)
@@ -157,7 +156,7 @@ def validate(raw: dict[str, Any], src: str) -> Scenario:
     elbow = np.array([1.0 if r["elbow"] == "positive" else -1.0 for r in robots])
     q0 = arms.inverse(traj(0.0)[0], elbow)
     for i, r in enumerate(robots):
-        if r["q0"] is not None:
+        if "q0" in r:
             q0[i] = r["q0"]
     scenario = Scenario(
         name=top["name"],

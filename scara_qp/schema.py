@@ -93,7 +93,8 @@ def boolean(v: Any, src: str, field: str) -> bool:
 def table(
     raw: Any, fields: Mapping[str, tuple[Check, Any]], src: str, prefix: str
 ) -> dict[str, Any]:
-    """Validate a TOML table against {key: (check, default or REQUIRED)}; unknown keys fail."""
+    """Validate a TOML table against {key: (check, default, REQUIRED or None for optional)};
+    unknown keys fail. The result has every key that was given or has a default."""
     where = prefix or "top level"
     if not isinstance(raw, Mapping):
         raise _fail(src, where, "must be a table", raw)
@@ -108,6 +109,6 @@ def table(
             out[key] = check(raw[key], src, name)
         elif default is REQUIRED:
             raise ConfigError(src, name, "missing required field")
-        else:
+        elif default is not None:  # an optional field without a default stays absent
             out[key] = default
     return out

@@ -9,7 +9,7 @@ import numpy as np
 
 from .backends import Backend, Status, timed_solve
 from .backends.reference import reference_solve
-from .clearance import link_distances, metric_pairs, point_distances
+from .clearance import metric_pairs, min_distances
 from .fallback import relaxed_solve
 from .kkt import constraint_violation, residuals
 from .problem import QP, Builder
@@ -97,6 +97,7 @@ def simulate(
     qps: list[QP] = []
     q = sc.q0.copy()
     backend.start(dt)
+    duals = backend.reports_duals
     clock = time.perf_counter_ns
     for k in range(S):
         t0 = clock()
@@ -107,10 +108,8 @@ def simulate(
         x, fb = _apply(sol, qp, backend)
         q_log[k], dq_log[k], ee_log[k] = q, x, pose.end_effector
         q = q + dt * x.reshape(N, 2)
-        rec["min_point_distance"][k] = point_distances(pose, pairs).min() if len(pairs) else np.inf
-        rec["min_link_clearance"][k] = (
-            link_distances(pose, pairs).min() - 2 * sc.link_radius if len(pairs) else np.inf
-        )
+        dist = min_distances(pose, pairs, sc.link_radius)
+        rec["min_point_distance"][k], rec["min_link_clearance"][k] = dist
         t2 = clock()
         rec["build_ns"][k], rec["solve_ns"][k], rec["step_ns"][k] = t1 - t0, solve_ns, t2 - t0
         # below: bookkeeping off the timing path
@@ -121,11 +120,13 @@ def simulate(
         if qp.m:
             slack = (qp.values * x[qp.columns]).sum(axis=1) - qp.h
             rec["active"][k] = int((slack >= -ACTIVE_TOL).sum())
-            rec["max_multiplier"][k] = float(np.max(sol.z)) if sol.z.size == qp.m else np.nan
+            rec["max_multiplier"][k] = np.max(sol.z) if duals and sol.z.size == qp.m else np.nan
         res = residuals(qp, sol.x, sol.z, sol.z_box) if _shaped(sol, qp) else None
-        rec["primal"][k], rec["dual"][k], rec["gap"][k] = (
-            (res.primal, res.dual, res.gap) if res else (np.nan, np.nan, np.nan)
-        )
+        if res is not None:
+            rec["primal"][k] = res.primal
+            rec["dual"][k], rec["gap"][k] = (res.dual, res.gap) if duals else (np.nan, np.nan)
+        else:
+            rec["primal"][k] = rec["dual"][k] = rec["gap"][k] = np.nan
         rec["opt_error"][k] = (
             float(np.abs(sol.x - reference_solve(qp).x).max()) if reference and res else np.nan
         )

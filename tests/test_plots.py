@@ -65,6 +65,8 @@ def test_runtime_distribution(trace: Trace, tmp_path: Path) -> None:
         "empty": np.array([np.nan]),
     }
     _image(runtime_distribution(times, tmp_path / "rt.png", "solve time"), "PNG")
+    with pytest.raises(ValueError, match="no backend"):
+        runtime_distribution({"empty": np.array([np.nan])}, tmp_path / "none.png", "none")
 
 
 def test_scaling(tmp_path: Path) -> None:
@@ -105,6 +107,9 @@ def test_animate_malformed_run(trace: Trace, tmp_path: Path) -> None:
         animate_run(run, tmp_path / "a.gif")
     (run / "trace.csv").write_text("step,t,robot\n0,0.0,0\n")
     with pytest.raises(ScaraQPError, match="column missing"):
+        animate_run(run, tmp_path / "a.gif")
+    (run / "trace.csv").write_text("step,t,robot,q1,q2,x,y,x_ref,y_ref\n0,0,0,0,0,0,0,0,0\n")
+    with pytest.raises(ScaraQPError, match="one row per step"):
         animate_run(run, tmp_path / "a.gif")
     (run / "summary.json").write_text("{not json")
     with pytest.raises(ScaraQPError, match="not valid JSON"):

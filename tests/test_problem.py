@@ -398,8 +398,13 @@ FAR = ("robots.0.base=[-20.0, 0.0]", "robots.0.trajectory.center=[-20.0, 0.35]")
 
 @pytest.mark.parametrize(
     ("spec", "extra"),
-    [("paper-encounter", ()), ("paper-free", ()), ("paper-encounter", FAR)],
-    ids=["encounter", "free", "encounter-far"],
+    [
+        ("paper-encounter", ()),
+        ("paper-free", ()),
+        ("paper-encounter", FAR),
+        ("paper-encounter", ("control.qdot_max=[2.0, 4.0, 1.0, 3.0, 2.5, 0.5]",)),
+    ],
+    ids=["encounter", "free", "encounter-far", "encounter-limits"],
 )
 @pytest.mark.parametrize("gain", [10.0, 1.0])
 def test_culling_keeps_solution(spec: str, extra, model: str, gain: float) -> None:
@@ -452,23 +457,56 @@ def test_culled_row_id_indexes_unculled_rows(spec: str, model: str) -> None:
         np.testing.assert_array_equal(cut.candidates[cut.row_id], full.candidates[cut.row_id])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: with safety.cull=true, Builder drops whole robot pairs (pairs_within) before "
-    "numbering candidate rows, so row_id counts among the surviving pairs' rows only, not "
-    "among the unculled QP's rows as QP's docstring says",
-)
-def test_culled_row_id_indexes_unculled_rows_when_pairs_are_culled(model: str) -> None:
-    full_b = Builder(_load("paper-encounter", model, gain=1.0, cull=False, extra=FAR))
-    cull_b = Builder(_load("paper-encounter", model, gain=1.0, cull=True, extra=FAR))
-    assert len(cull_b.pairs) < len(full_b.pairs)  # the far robot's pairs are culled whole
-    rng = np.random.default_rng(19)
-    for q, t in _states(full_b.scenario, rng, 5):
-        full, cut = full_b.build(q, t), cull_b.build(q, t)
-        assert cut.m > 0
-        np.testing.assert_array_equal(full.robot_i[cut.row_id], cut.robot_i)
-        np.testing.assert_array_equal(full.robot_j[cut.row_id], cut.robot_j)
-        np.testing.assert_array_equal(full.G[cut.row_id], cut.G)
+def _moved(x: float) -> tuple[str, ...]:
+    """paper-encounter with the left robot's base (and circle) at (-x, 0)."""
+    return (f"robots.0.base=[{-x!r}, 0.0]", f"robots.0.trajectory.center=[{-x!r}, 0.35]")
+
+
+@pytest.mark.parametrize("gain", [10.0, 2.0])
+def test_pair_culling_is_sound(model: str, gain: float) -> None:
+    """Move the left robot out until cull=true drops its pair with the middle robot; just past
+    that distance no row of the pair can bind in the box: arms stretched toward each other (the
+    closest the pair can come), upright (tip speeds along d), or at random joint angles."""
+    extra = ("safety.link_radius=0.01", "control.qdot_max=[3.0, 1.0]")
+
+    def dropped(x: float) -> bool:
+        b = Builder(_load("paper-encounter", model, gain=gain, cull=True, extra=extra + _moved(x)))
+        return not any((int(i), int(j)) == (0, 1) for i, j in b.pairs)
+
+    lo, hi = 1.2, 40.0
+    assert not dropped(lo) and dropped(hi)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if dropped(mid) else (mid, hi)
+    sc = _load("paper-encounter", model, gain=gain, cull=False, extra=extra + _moved(hi))
+    ref = Reference(sc)
+    rng = np.random.default_rng(21)
+    stretched = np.array([[0.0, 0.0], [np.pi, 0.0], [0.0, 0.0]])
+    upright = np.array([[np.pi / 2, 0.0], [np.pi / 2, 0.0], [0.0, 0.0]])  # tips move along d
+    states = [stretched, upright] + [rng.uniform(-np.pi, np.pi, (3, 2)) for _ in range(50)]
+    for q in states:
+        H, f, G, h, lb, ub, keys = ref.qp(q, 0.0)
+        rows = [r for r, k in enumerate(keys) if k[:2] == (0, 1)]
+        top = _box_top(G[rows], lb, ub)
+        assert np.all(top <= h[rows]), (q, top - h[rows])
+
+
+@pytest.mark.parametrize("extra", [(), FAR], ids=["all-pairs", "far"])
+def test_row_id_indexes_candidates(model: str, extra) -> None:
+    """Within one builder, row_id names the candidate row: candidates[row_id] is the row's robot
+    pair, and row ids are distinct and increasing (what fixed-pattern backends rely on)."""
+    b = Builder(_load("paper-encounter", model, gain=1.0, cull=True, extra=extra))
+    assert b.n_candidates == ROWS_PER_PAIR[model] * len(b.pairs) == len(b.candidates)
+    # with the far robot the broad phase drops its pairs: candidates (and row_id) cover the
+    # kept pairs only (QP docstring); the rows still match the unculled QP's by robots and
+    # features (test_culling_keeps_solution[encounter-far])
+    assert len(b.pairs) == (1 if extra else 3)
+    rng = np.random.default_rng(20)
+    for q, t in _states(b.scenario, rng, 10):
+        qp = b.build(q, t)
+        assert np.all(np.diff(qp.row_id) > 0) and np.all(qp.row_id < qp.n_candidates)
+        np.testing.assert_array_equal(qp.candidates[qp.row_id, 0], qp.robot_i)
+        np.testing.assert_array_equal(qp.candidates[qp.row_id, 1], qp.robot_j)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -90,6 +90,7 @@ class Backend:
     name: ClassVar[str]
     options: ClassVar[dict[str, Option]] = {}
     exact: ClassVar[bool] = True
+    reports_duals: ClassVar[bool] = True  # False: z, z_box are zeros, not multipliers
     package: ClassVar[str | None] = None  # the Python distribution it needs, for versions/errors
 
     def __init__(self, **options: Any) -> None:

@@ -5,8 +5,9 @@ every candidate row of G as a dense row of A (R, n); an absent row keeps its las
 bupper = DAQP_INF, which DAQP never activates. Each step writes the present rows' 4 nonzeros, h
 and the blocks of H into those buffers through flat indices computed at setup, then calls
 Model.update and Model.solve. With warm_start, update leaves `sense` alone, so DAQP starts from
-the previous step's working set (rows never move, so the indices stay valid); without it, sense
-is reset to all-inactive and every solve starts cold. Rebuilt only when n or the candidate table
+the previous step's working set (rows never move, so the indices stay valid; a row culled since
+drops out, its bound now infinite); without it, sense is reset to all-inactive and every solve
+starts cold. Rebuilt only when n or the candidate table
 changes.
 
 Multipliers: DAQP's lam (n + R,) satisfies H x + f + [I; A]^T lam = 0 with lam > 0 at an upper

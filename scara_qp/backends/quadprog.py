@@ -19,6 +19,7 @@ import numpy as np
 from ..problem import QP
 from . import register
 from .base import Backend, Solution, Status, failed
+from .daqp import block_slots
 from .osqp import same_pattern
 
 # quadprog's two failures, by the message of the ValueError it raises.
@@ -44,12 +45,13 @@ class Quadprog(Backend):
         self._candidates: np.ndarray | None = None
 
     def _setup(self, qp: QP) -> None:
-        """Buffers for C^T (2n + R, n) with the box rows filled and for b; the columns of each
-        candidate row."""
+        """Buffers for H, for C^T (2n + R, n) with its box rows filled and for b; the columns
+        of each candidate row."""
         from quadprog import solve_qp
 
         n, R = qp.n, qp.n_candidates
         self._solve_qp = solve_qp
+        self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
         self._Ct = np.zeros((2 * n + R, n))
         self._Ct[:n] = np.eye(n)
         self._Ct[n : 2 * n] = -np.eye(n)
@@ -69,11 +71,12 @@ class Quadprog(Backend):
         offset = self._offset[:m]
         G[offset + self._cols_i[qp.row_id]] = -qp.a_i
         G[offset + self._cols_j[qp.row_id]] = -qp.a_j
+        self._H.reshape(-1)[self._hslots] = qp.H_blocks.reshape(-1)
         b[:n] = qp.lb
         np.negative(qp.ub, out=b[n : 2 * n])
         np.negative(qp.h, out=b[2 * n :])
         try:
-            x, _, _, iters, lag, _ = self._solve_qp(qp.H, -qp.f, Ct.T, b)
+            x, _, _, iters, lag, _ = self._solve_qp(self._H, -qp.f, Ct.T, b)
         except ValueError as error:
             return failed(qp, STATUS.get(str(error), Status.FAILED))
         if not np.isfinite(x).all():

@@ -53,13 +53,17 @@ class _Network(Backend):
         )
 
     def _solution(self, qp: QP, x, lam, status: Status, iterations: int) -> Solution:
-        """z = lambda; z_box = -(H x + f + G^T z), the box multiplier implied at x."""
+        """z = lambda; z_box = y - P_box(y), y = x - (H x + f + G^T z): the multiplier the
+        network's projection carries (>= 0 only where it clips at the upper bound, <= 0 at the
+        lower). Then the dual residual is |x - P_box(y)|, the network's distance from KKT."""
         grad = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1) + qp.f
         if qp.m:
             grad = grad + np.bincount(
                 qp.columns.reshape(-1), (qp.values * lam[:, None]).reshape(-1), minlength=qp.n
             )
-        return Solution(x, lam, -grad, status, iterations)
+        y = x - grad
+        z_box = y - np.clip(y, qp.lb, qp.ub)
+        return Solution(x, lam, z_box, status, iterations)
 
     def _a_max(self, qp: QP) -> float:
         return min(1.0, 1.0 / max(step_bound(qp.H_blocks, qp.columns, qp.values, qp.n), 1e-300))

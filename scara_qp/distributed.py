@@ -1,0 +1,36 @@
+"""Accuracy runs of a sweep on a Dask distributed cluster (`scara-qp bench --scheduler ADDRESS`).
+
+Only accuracy runs go there: timing runs stay local and serial. Each task is the same pure
+function as on the local pool (harness.execute), so the rows are identical to a local run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+from .errors import ScaraQPError
+from .sweep import Task
+
+
+def run_on_cluster(
+    tasks: list[Task], duration: float | None, keep: str | None, address: str
+) -> Iterator[dict[str, Any]]:
+    """Rows of the tasks as the cluster at `address` finishes them. Traces (keep) are written
+    by the workers, so keep must be a path the workers share with this machine."""
+    from dask.distributed import Client, as_completed
+
+    from .harness import execute
+
+    try:
+        client = Client(address, timeout="3s")
+    except (OSError, TimeoutError) as e:
+        raise ScaraQPError(
+            f"--scheduler {address}: cannot reach the Dask scheduler ({e})"
+        ) from None
+    try:
+        futures = client.map(execute, tasks, duration=duration, keep_dir=keep, pure=False)
+        for future in as_completed(futures):
+            yield future.result()
+    finally:
+        client.close()

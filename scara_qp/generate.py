@@ -1,0 +1,62 @@
+"""Generated scenario families line-N and grid-N: N robots whose workspaces overlap, each
+meeting its neighbours, for scaling studies (N = 2 .. 128).
+
+Robots sit on a grid of spacing SPACING (one row for line-N, ceil(sqrt N) columns for grid-N).
+Each end effector runs a circle of radius RADIUS about its own base. Neighbours are mirror
+images: across a vertical grid line the angle maps to pi - angle, across a horizontal one to
+-angle, so direction and elbow branch alternate in a checkerboard. The end effectors of two
+horizontal (vertical) neighbours then face each other once per period, SPACING - 2 RADIUS
+= 1 cm apart, inside d0 = 3 cm: every neighbour pair binds its barrier once per period.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from .errors import ConfigError
+
+SPACING, RADIUS, LINKS, PERIOD, PHASE0 = 0.45, 0.22, [0.3, 0.25], 5.0, math.pi / 4
+N_MIN, N_MAX = 2, 128
+
+
+def generated(family: str, n: int, src: str) -> dict[str, Any]:
+    """The raw scenario table of line-N or grid-N."""
+    if not N_MIN <= n <= N_MAX:
+        raise ConfigError(src, "", f"N must be in {N_MIN}..{N_MAX}, got {n}")
+    cols = n if family == "line" else math.ceil(math.sqrt(n))
+    robots = []
+    for k in range(n):
+        row, col = divmod(k, cols)
+        flip = (row + col) % 2  # an odd number of mirrors reverses direction and elbow
+        base = [col * SPACING, row * SPACING]
+        phase = math.pi * (col % 2) + (-1) ** flip * PHASE0
+        robots.append(
+            {
+                "base": base,
+                "links": list(LINKS),
+                "elbow": "negative" if flip else "positive",
+                "trajectory": {
+                    "kind": "circle",
+                    "center": base,
+                    "radius": RADIUS,
+                    "period": PERIOD,
+                    "phase": phase,
+                    "direction": "cw" if flip else "ccw",
+                },
+            }
+        )
+    shape = f"one row of {n}" if family == "line" else f"{cols} columns"
+    return {
+        "name": f"{family}-{n}",
+        "description": (
+            f"Generated: {n} SCARAs on a grid ({shape}, spacing {SPACING} m), circles of radius "
+            f"{RADIUS} m about their bases, neighbours mirrored so that each pair of horizontal "
+            "or vertical neighbours comes within 1 cm once per period (d0 = 3 cm)."
+        ),
+        "dt": 0.001,
+        "duration": PERIOD,
+        "safety": {"model": "points", "d0": 0.03, "gain": 10.0},
+        "control": {"feedback_gain": 5.0, "regularization": 1e-3, "qdot_max": 3.0},
+        "robots": robots,
+    }

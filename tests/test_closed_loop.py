@@ -1,0 +1,90 @@
+"""Closed-loop behaviour of every backend on the paper's scenarios (issue: backends + simulator)."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from scara_qp import scenario
+from scara_qp.backends import REGISTRY, available, make_backend
+from scara_qp.metrics import per_robot_tracking, summarize
+from scara_qp.outputs import trace_csv
+from scara_qp.simulate import Trace, simulate
+
+BACKENDS = available()
+EXACT = [b for b in BACKENDS if REGISTRY[b].exact]
+
+
+@cache
+def run(spec: str, backend: str, model: str = "points", extra: tuple[str, ...] = ()) -> Trace:
+    sc = scenario.load(spec, list(extra), model=model)
+    return simulate(sc, make_backend(backend))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_paper_free_tracks_without_active_barriers(backend: str) -> None:
+    tr = run("paper-free", backend)
+    m = summarize(tr)
+    assert m["tracking_final_max"] < 5e-3
+    assert tr.active.max() == 0  # no barrier row is ever active
+    assert m["fallbacks"] == 0
+    # the paper reports a final minimum point distance of about 0.2 m
+    assert 0.15 < tr.min_point_distance[-1] < 0.25
+
+
+@pytest.mark.parametrize("backend", EXACT)
+def test_paper_encounter_points_keeps_d0(backend: str) -> None:
+    tr = run("paper-encounter", backend)
+    d0 = tr.scenario.d0
+    worst = d0 - tr.min_point_distance.min()
+    assert worst <= 1e-4, f"worst Euler dip {worst:.2e} m below d0"
+    assert tr.active.max() > 0  # the encounter binds
+    e = tr.tracking_error[1000:]  # after the initial transient
+    middle, others = e[:, 1].max(), e[:, [0, 2]].max()
+    assert others < 5e-3
+    assert middle > 5 * others  # the middle robot deviates, the others track
+
+
+@pytest.mark.parametrize("backend", EXACT)
+def test_paper_encounter_capsules_keeps_link_clearance(backend: str) -> None:
+    tr = run("paper-encounter", backend, "capsules")
+    assert tr.min_link_clearance.min() >= tr.scenario.d0 - 1e-4
+    assert summarize(tr)["fallbacks"] == 0
+
+
+def test_rnn_small_gain_converges_slower() -> None:
+    """The paper's Fig. 5: k0 = 1e3 has a larger transient error than k0 = 1e5."""
+    slow, fast = run("paper-free", "rnn:k0=1000.0"), run("paper-free", "rnn")
+    e_slow, e_fast = slow.tracking_error.max(axis=1), fast.tracking_error.max(axis=1)
+    window = slice(0, 1000)  # the first second
+    assert e_slow[window].mean() > 2 * e_fast[window].mean()
+    # both end up tracking
+    assert per_robot_tracking(fast)["tracking_final_max"] < [5e-3] * 3
+
+
+@pytest.mark.parametrize("backend", ["daqp", "rnn", "osqp"])
+def test_same_run_gives_identical_trace_csv(backend: str) -> None:
+    sc = scenario.load("paper-encounter", ["duration=0.5"])
+    a = trace_csv(simulate(sc, make_backend(backend)))
+    b = trace_csv(simulate(sc, make_backend(backend)))
+    assert a == b
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_infeasible_start_is_pushed_out(backend: str) -> None:
+    """Two robots start inside d0 (q0 given, allow_unsafe_start): the run finishes, the
+    fallback is counted, and the pair ends outside d0 instead of staying locked in."""
+    extra = (
+        "safety.allow_unsafe_start=true", "duration=1.0",
+        # robot 1's end effector starts 1 cm from robot 2's base (d0 = 3 cm)
+        "robots.1.q0=[-0.42702, 0.94715]",
+        "control.qdot_max=0.5",
+    )
+    tr = run("paper-encounter", backend, "points", extra)
+    assert tr.min_point_distance[0] < tr.scenario.d0
+    assert np.isfinite(tr.q).all() and np.isfinite(tr.dq).all()
+    assert tr.min_point_distance[-1] >= tr.scenario.d0 - 1e-4
+    first = np.argmax(tr.min_point_distance >= tr.scenario.d0)
+    assert 0 < first < tr.n_steps  # it got out, and it took some steps

@@ -159,7 +159,7 @@ def run_sweep(
         nonlocal count
         rows.append(row)
         count += 1
-        _write(rows, path)
+        _write(_ordered(pd.DataFrame(rows), sweep), path)
         if progress is not None:
             progress(count, total)
 
@@ -169,7 +169,7 @@ def run_sweep(
         record(row)
     for task in timing:
         record(execute(task, duration, keep))
-    return _ordered(pd.DataFrame(rows), sweep)
+    return _canonical(_ordered(pd.DataFrame(rows), sweep))
 
 
 def _parallel(
@@ -196,7 +196,12 @@ def _ordered(df: pd.DataFrame, sweep: Sweep) -> pd.DataFrame:
     return df.sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True)
 
 
-def _write(rows: list[dict[str, Any]], path: Path) -> None:
-    df = pd.DataFrame(rows)
-    cols = KEY_COLUMNS + [c for c in df.columns if c not in KEY_COLUMNS]
-    atomic_write(path, df[cols].to_csv(index=False, float_format="%.10g"))
+def _canonical(df: pd.DataFrame) -> pd.DataFrame:
+    """Key columns first, status counts (which vary with what happened) sorted last."""
+    status = sorted(c for c in df.columns if c.startswith("status_"))
+    rest = [c for c in df.columns if c not in KEY_COLUMNS and c not in status]
+    return df[KEY_COLUMNS + rest + status]
+
+
+def _write(df: pd.DataFrame, path: Path) -> None:
+    atomic_write(path, _canonical(df).to_csv(index=False, float_format="%.10g"))

@@ -24,12 +24,18 @@ def constraint_violation(qp: QP, x: np.ndarray) -> float:
     return float(max(rows.max(initial=0.0), (qp.lb - x).max(initial=0.0), (x - qp.ub).max()))
 
 
+def gradient_of_rows(qp: QP, z: np.ndarray) -> np.ndarray:
+    """G^T z (n,) from the row pieces, without forming G."""
+    if not qp.m:
+        return np.zeros(qp.n)
+    weighted = (qp.values * z[:, None]).reshape(-1)
+    return np.bincount(qp.columns.reshape(-1), weighted, minlength=qp.n)
+
+
 def residuals(qp: QP, x: np.ndarray, z: np.ndarray, z_box: np.ndarray) -> Residuals:
     """Residuals of (x, z, z_box); z >= 0 multiplies G, z_box = z_ub - z_lb multiplies the box."""
     Hx = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1)
-    grad = Hx + qp.f + z_box
-    if qp.m:
-        np.add.at(grad, qp.columns.reshape(-1), (qp.values * z[:, None]).reshape(-1))
+    grad = Hx + qp.f + z_box + gradient_of_rows(qp, z)
     z_ub, z_lb = np.maximum(z_box, 0.0), np.maximum(-z_box, 0.0)
     gap = x @ Hx + qp.f @ x + qp.h @ z + qp.ub @ z_ub - qp.lb @ z_lb
     return Residuals(

@@ -29,8 +29,9 @@ MODELS = ("points", "closest", "capsules")  # kernel codes 0, 1, 2
 class QP:
     """One step's QP with row metadata. m barrier rows, n = 2N variables.
 
-    H_blocks (N, 2, 2) the diagonal blocks of H; f (n,); a_i, a_j (m, 2) the two nonzero pieces
-    of each row of G; robot_i, robot_j (m,) the robots they touch; feature_i, feature_j (m,) the
+    H_blocks (N, 2, 2) the diagonal blocks of H; f (n,); values (m, 4) the nonzeros of each row
+    of G (a_i then a_j), in the columns (m, 4) 2 i + (0, 1), 2 j + (0, 1) of the robots
+    robot_i, robot_j (m,) it touches; feature_i, feature_j (m,) the
     critical point (points, closest) or link (capsules) of each robot; h (m,); lb, ub (n,);
     row_id (m,) the row's index into `candidates`, stable across steps; candidates (R, 2) the
     robot pair of every candidate row: every feature pair of the robot pairs the broad phase
@@ -40,8 +41,8 @@ class QP:
 
     H_blocks: np.ndarray
     f: np.ndarray
-    a_i: np.ndarray
-    a_j: np.ndarray
+    values: np.ndarray
+    columns: np.ndarray
     robot_i: np.ndarray
     robot_j: np.ndarray
     feature_i: np.ndarray
@@ -64,18 +65,15 @@ class QP:
     def n_candidates(self) -> int:
         return self.candidates.shape[0]
 
-    @cached_property
-    def columns(self) -> np.ndarray:
-        """(m, 4) the columns of G holding a_i (first two) and a_j (last two)."""
-        two = np.arange(2)
-        return np.concatenate(
-            [2 * self.robot_i[:, None] + two, 2 * self.robot_j[:, None] + two], axis=1
-        )
+    @property
+    def a_i(self) -> np.ndarray:
+        """(m, 2) the coefficients of robot_i's joint velocities in each row."""
+        return self.values[:, :2]
 
-    @cached_property
-    def values(self) -> np.ndarray:
-        """(m, 4) the nonzeros of G in the order of `columns`."""
-        return np.concatenate([self.a_i, self.a_j], axis=1)
+    @property
+    def a_j(self) -> np.ndarray:
+        """(m, 2) the coefficients of robot_j's joint velocities in each row."""
+        return self.values[:, 2:]
 
     @cached_property
     def H(self) -> np.ndarray:
@@ -173,7 +171,7 @@ class Builder:
         """The QP at joint angles q (N, 2) [rad] and time t [s], and the pose it was built at.
         One compiled call evaluates kinematics, r_d(t), the objective and every candidate row."""
         sc = self.scenario
-        P, J, H, f, a_i, a_j, h, meta, m = _assemble(
+        P, J, H, f, vals, cols, h, meta, m = _assemble(
             self._code,
             self._table,
             self.pairs,
@@ -189,8 +187,8 @@ class Builder:
         qp = QP(
             H_blocks=H,
             f=f,
-            a_i=a_i[:m],
-            a_j=a_j[:m],
+            values=vals[:m],
+            columns=cols[:m],
             robot_i=meta[0, :m],
             robot_j=meta[1, :m],
             feature_i=meta[2, :m],
@@ -244,10 +242,10 @@ def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
     H, f = np.empty((n, 2, 2)), np.empty(2 * n)
     _objective(P, J, r_d[0], rdot_d[0], C0, eps, H, f)
     R = pairs.shape[0] * (feat.shape[0] if code != 1 else 1)
-    a_i, a_j, h = np.empty((R, 2)), np.empty((R, 2)), np.empty(R)
+    vals, cols, h = np.empty((R, 4)), np.empty((R, 4), dtype=np.int64), np.empty(R)
     meta = np.empty((5, R), dtype=np.int64)  # robot_i, robot_j, feature_i, feature_j, row_id
-    m = _rows(code, P, J, pairs, feat, D, k1, table[:, QMAX], cull, a_i, a_j, h, meta)
-    return P, J, H, f, a_i, a_j, h, meta, m
+    m = _rows(code, P, J, pairs, feat, D, k1, table[:, QMAX], cull, vals, cols, h, meta)
+    return P, J, H, f, vals, cols, h, meta, m
 
 
 @njit
@@ -263,7 +261,7 @@ def _objective(P, J, r_d, rdot_d, C0, eps, H, f):
 
 
 @njit
-def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, D, k1, qmax, cull, a_i, a_j, h, meta, m):
+def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, D, k1, qmax, cull, vals, cols, h, meta, m):
     """Write row m (a_i = -d^T J_a, a_j = d^T J_b, h = k1 (|d|^2 - D^2) / 2) unless culled:
     a row whose box-maximal left side is <= h never binds. Returns the next free row."""
     ai0 = -(d0 * Ja[0, 0] + d1 * Ja[1, 0])
@@ -275,13 +273,14 @@ def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, D, k1, qmax, cull, a_i, a_j, h, met
     top += abs(aj1) * qmax[j, 1]
     if cull and hr >= top:
         return m
-    a_i[m, 0], a_i[m, 1], a_j[m, 0], a_j[m, 1], h[m] = ai0, ai1, aj0, aj1, hr
+    vals[m, 0], vals[m, 1], vals[m, 2], vals[m, 3], h[m] = ai0, ai1, aj0, aj1, hr
+    cols[m, 0], cols[m, 1], cols[m, 2], cols[m, 3] = 2 * i, 2 * i + 1, 2 * j, 2 * j + 1
     meta[0, m], meta[1, m], meta[2, m], meta[3, m], meta[4, m] = i, j, fa, fb, rid
     return m + 1
 
 
 @njit
-def _rows(code, P, J, pairs, feat, D, k1, qmax, cull, a_i, a_j, h, meta):
+def _rows(code, P, J, pairs, feat, D, k1, qmax, cull, vals, cols, h, meta):
     """Evaluate every candidate row (code 0 points, 1 closest, 2 capsules); returns m."""
     m = 0
     Ja, Jb = np.empty((2, 2)), np.empty((2, 2))
@@ -317,8 +316,8 @@ def _rows(code, P, J, pairs, feat, D, k1, qmax, cull, a_i, a_j, h, meta):
                     k1,
                     qmax,
                     cull,
-                    a_i,
-                    a_j,
+                    vals,
+                    cols,
                     h,
                     meta,
                     m,
@@ -341,8 +340,8 @@ def _rows(code, P, J, pairs, feat, D, k1, qmax, cull, a_i, a_j, h, meta):
                     k1,
                     qmax,
                     cull,
-                    a_i,
-                    a_j,
+                    vals,
+                    cols,
                     h,
                     meta,
                     m,
@@ -357,7 +356,7 @@ def _rows(code, P, J, pairs, feat, D, k1, qmax, cull, a_i, a_j, h, meta):
             a, b = feat[kb, 0], feat[kb, 1]
             d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
             m = _emit(
-                d0, d1, J[i, a], J[j, b], i, j, a, b, p, D, k1, qmax, cull, a_i, a_j, h, meta, m
+                d0, d1, J[i, a], J[j, b], i, j, a, b, p, D, k1, qmax, cull, vals, cols, h, meta, m
             )
     return m
 

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from ..kkt import gradient_of_rows
 from ..problem import QP
 from . import register
 from .base import EPS, Backend, Option, Solution, Status
@@ -56,11 +57,7 @@ class _Network(Backend):
         """z = lambda; z_box = y - P_box(y), y = x - (H x + f + G^T z): the multiplier the
         network's projection carries (>= 0 only where it clips at the upper bound, <= 0 at the
         lower). Then the dual residual is |x - P_box(y)|, the network's distance from KKT."""
-        grad = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1) + qp.f
-        if qp.m:
-            grad = grad + np.bincount(
-                qp.columns.reshape(-1), (qp.values * lam[:, None]).reshape(-1), minlength=qp.n
-            )
+        grad = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1) + qp.f + gradient_of_rows(qp, lam)
         y = x - grad
         z_box = y - np.clip(y, qp.lb, qp.ub)
         return Solution(x, lam, z_box, status, iterations)

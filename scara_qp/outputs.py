@@ -123,17 +123,21 @@ def summary(trace: Trace) -> dict[str, Any]:
     }
 
 
-def _json(obj: Any) -> str:
-    def default(o: Any) -> Any:
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-        raise TypeError(type(o).__name__)
+def plain(obj: Any) -> Any:
+    """obj with numpy values made Python and non-finite floats made None (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | np.ndarray):
+        return [plain(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
 
-    # NaN is not JSON: write null
-    text = json.dumps(obj, indent=2, default=default, allow_nan=True)
-    return text.replace("NaN", "null").replace("-Infinity", "null").replace("Infinity", "null")
+
+def _json(obj: Any) -> str:
+    return json.dumps(plain(obj), indent=2, allow_nan=False)
 
 
 def write_run(trace: Trace, out: Path) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .harness import SHIFT_US, shifted_geomean
+from .harness import CHECK_TOL, SHIFT_US, shifted_geomean
 
 # Accuracy metrics come from the accuracy run (repeat 0), timings from the timing repeats.
 ACCURACY = {
@@ -60,9 +60,14 @@ class Table:
         ]
         spec = "l" + "r" * (len(self.header) - 1)
         lines = [
-            r"\begin{table}[t]", r"\centering", r"\small", rf"\caption{{{esc(self.caption)}}}",
-            rf"\begin{{tabular}}{{{spec}}}", r"\toprule",
-            " & ".join(esc(h) for h in self.header) + r" \\", r"\midrule",
+            r"\begin{table}[t]",
+            r"\centering",
+            r"\small",
+            rf"\caption{{{esc(self.caption)}}}",
+            rf"\begin{{tabular}}{{{spec}}}",
+            r"\toprule",
+            " & ".join(esc(h) for h in self.header) + r" \\",
+            r"\midrule",
         ]
         lines += [" & ".join(row) + r" \\" for row in cells]
         lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
@@ -119,37 +124,52 @@ def comparison(df: pd.DataFrame, profile: str = "default") -> list[Table]:
 
 
 def ranking(df: pd.DataFrame, profile: str) -> Table:
-    """qpbenchmark-style: per backend over every run of the profile, success rate, shifted
-    geometric mean of solve time (timing runs) and of the median KKT residuals (accuracy runs),
-    each relative to the best backend (1.0 = best). A failed run counts with 10x the worst time."""
-    ok = df[(df["profile"] == profile)]
-    timing = ok[ok["timing_valid"].astype(bool)]
-    acc = ok[ok["repeat"] == 0]
-    worst = float(np.nanmax(timing["solve_us_sgm"])) if len(timing) else math.nan
+    """qpbenchmark-style: per backend over every run of the profile, the success rate (a run
+    that raised counts 0), the shifted geometric mean of solve time over the timing runs (a
+    failed run counts 10x the slowest) and of the per-run median KKT residuals over the accuracy
+    runs (shift: the profile's check tolerance), each relative to the best: (v + s) / (best + s),
+    so 1 is best and values within the tolerance of the best stay near 1."""
+    rows_of = df[df["profile"] == profile]
+    failed = rows_of["error"].fillna("") != ""
+    timing = rows_of[rows_of["timing_valid"].astype(bool)]
+    acc = rows_of[rows_of["repeat"] == 0]
+    worst = (
+        float(np.nanmax(timing["solve_us_sgm"])) if timing["solve_us_sgm"].notna().any() else 1.0
+    )
+    shift = {"time": SHIFT_US, "primal": CHECK_TOL[profile], "dual": CHECK_TOL[profile]}
     stats = []
-    for backend in dict.fromkeys(ok["backend"]):
+    for backend in dict.fromkeys(rows_of["backend"]):
         t = timing[timing["backend"] == backend]
-        times = np.where(t["error"].fillna("") == "", t["solve_us_sgm"], 10 * worst)
+        times = np.where(failed[t.index], 10 * worst, t["solve_us_sgm"]).astype(float)
         a = acc[acc["backend"] == backend]
+        success = np.where(failed[a.index], 0.0, a["success_rate"]).astype(float)
         stats.append(
             {
                 "backend": backend,
-                "success": float(a["success_rate"].mean()) if len(a) else math.nan,
-                "time": shifted_geomean(np.asarray(times, float), SHIFT_US),
-                "primal": shifted_geomean(a["primal_median"].to_numpy(float), 1e-12),
-                "dual": shifted_geomean(a["dual_median"].to_numpy(float), 1e-12),
+                "success": float(success.mean()) if success.size else math.nan,
+                "time": shifted_geomean(times, shift["time"]),
+                "primal": shifted_geomean(a["primal_median"].to_numpy(float), shift["primal"]),
+                "dual": shifted_geomean(a["dual_median"].to_numpy(float), shift["dual"]),
             }
         )
-    best = {k: np.nanmin([s[k] for s in stats]) for k in ("time", "primal", "dual")}
+    best = {k: np.nanmin([s[k] for s in stats]) for k in shift}
     rows, bold = [], set()
-    for r, s in enumerate(sorted(stats, key=lambda s: (-np.nan_to_num(s["success"]), s["time"]))):
-        rel = {k: s[k] / best[k] if best[k] and best[k] > 0 else math.nan for k in best}
+    order = sorted(stats, key=lambda s: (-np.nan_to_num(s["success"]), s["time"]))
+    for r, s in enumerate(order):
+        rel = {k: (s[k] + shift[k]) / (best[k] + shift[k]) for k in shift}
         rows.append(
-            [s["backend"], f"{100 * s['success']:.1f}%", fmt(s["time"]), fmt(rel["time"]),
-             fmt(rel["primal"]), fmt(rel["dual"])]
+            [
+                s["backend"],
+                f"{100 * s['success']:.1f}%",
+                fmt(s["time"]),
+                fmt(rel["time"]),
+                fmt(rel["primal"]),
+                fmt(rel["dual"]),
+            ]
         )
         bold |= {(r, k) for k, key in ((3, "time"), (4, "primal"), (5, "dual")) if rel[key] == 1}
     header = ["backend", "success", "solve sgm [us]", "time (rel.)", "primal (rel.)", "dual (rel.)"]
-    caption = f"Ranking, {profile} settings (shifted geometric means; 1 = best)"
+    caption = (
+        f"Ranking, {profile} settings (shifted geometric means relative to the best; 1 = best)"
+    )
     return Table(caption, header, rows, bold)
-

@@ -16,7 +16,7 @@ from .problem import QP, Builder
 from .scenario import Scenario
 
 USABLE = (Status.SOLVED, Status.INACCURATE, Status.TRACKING)
-FALLBACKS = ("", "relaxed", "stop")
+FALLBACKS = ("none", "relaxed", "stop")
 ACTIVE_TOL = 1e-6  # a row counts as active when G x >= h - ACTIVE_TOL
 
 

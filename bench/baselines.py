@@ -1,0 +1,145 @@
+"""The naive path a user without this package writes, as the speed baseline.
+
+`loop_build` evaluates DESIGN.md's formulas for the `points` model with plain Python loops over
+robots and point pairs and numpy 2x2 algebra per pair, into dense H, f, G, h (no culling: every
+critical-point pair of every robot pair but base-base). `NaiveLoop` is the closed loop such a user
+writes around it: build, a fresh dense `qpsolvers.solve_qp(..., solver="daqp")` each step, explicit
+Euler, and lists of what happened. tests/test_baselines.py checks that both compute what the
+package computes, so the comparison is fair.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import qpsolvers
+
+from scara_qp.scenario import Scenario
+
+# Critical-point pairs (a of robot i, b of robot j) of the points model; base-base is constant.
+POINT_PAIRS = [(a, b) for a in range(3) for b in range(3) if (a, b) != (0, 0)]
+
+
+@dataclass
+class DenseQP:
+    """min 1/2 x^T H x + f^T x s.t. G x <= h, lb <= x <= ub; keys[r] = (i, j, a, b) of row r;
+    ee (N, 2) [m] end effectors; d_min [m] the smallest critical-point distance of the rows."""
+
+    H: np.ndarray
+    f: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    keys: list[tuple[int, int, int, int]]
+    ee: np.ndarray
+    d_min: float
+
+
+def forward(base: np.ndarray, links: np.ndarray, q: np.ndarray) -> tuple[list, list]:
+    """Critical points p0, p1, p2 (2,) [m] and their Jacobians (2, 2) [m/rad] of one robot."""
+    l1, l2 = links
+    u1 = np.array([math.cos(q[0]), math.sin(q[0])])
+    u12 = np.array([math.cos(q[0] + q[1]), math.sin(q[0] + q[1])])
+    du1, du12 = np.array([-u1[1], u1[0]]), np.array([-u12[1], u12[0]])
+    p0 = base.copy()
+    p1 = p0 + l1 * u1
+    p2 = p1 + l2 * u12
+    J0 = np.zeros((2, 2))
+    J1 = np.column_stack([l1 * du1, np.zeros(2)])
+    J2 = np.column_stack([l1 * du1 + l2 * du12, l2 * du12])
+    return [p0, p1, p2], [J0, J1, J2]
+
+
+def desired(sc: Scenario, i: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """r_d(t), rdot_d(t) (2,) of robot i: c + rho u(phase + omega t) + sweep tri(t / T)."""
+    tr = sc.trajectories
+    angle = tr.phase[i] + tr.omega[i] * t
+    u = np.array([math.cos(angle), math.sin(angle)])
+    du = np.array([-u[1], u[0]])
+    tau = t / tr.line_period[i] - math.floor(t / tr.line_period[i])
+    tri, dtri = (2 * tau, 2.0) if tau < 0.5 else (2 - 2 * tau, -2.0)
+    r = tr.center[i] + tr.radius[i] * u + tr.sweep[i] * tri
+    rdot = tr.radius[i] * tr.omega[i] * du + tr.sweep[i] * dtri / tr.line_period[i]
+    return r, rdot
+
+
+def loop_build(sc: Scenario, q: np.ndarray, t: float) -> DenseQP:
+    """The step's QP at joint angles q (N, 2) [rad], time t [s], by loops (points model)."""
+    N, n = sc.n_robots, 2 * sc.n_robots
+    bases, links = sc.arms.bases, sc.arms.links
+    eps, C0, k1, d0 = sc.regularization, sc.feedback_gain, sc.gain, sc.d0
+    points, jacs = [], []
+    H, f = np.zeros((n, n)), np.zeros(n)
+    for i in range(N):
+        P, J = forward(bases[i], links[i], q[i])
+        points.append(P)
+        jacs.append(J)
+        r_d, rdot_d = desired(sc, i, t)
+        v = rdot_d - C0 * (P[2] - r_d)
+        H[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = J[2].T @ J[2] + eps * np.eye(2)
+        f[2 * i : 2 * i + 2] = -J[2].T @ v
+    rows, h, keys, d_min = [], [], [], math.inf
+    for i in range(N):
+        for j in range(i + 1, N):
+            for a, b in POINT_PAIRS:
+                d = points[i][a] - points[j][b]
+                row = np.zeros(n)
+                row[2 * i : 2 * i + 2] = -d @ jacs[i][a]
+                row[2 * j : 2 * j + 2] = d @ jacs[j][b]
+                rows.append(row)
+                h.append(0.5 * k1 * (d @ d - d0**2))
+                keys.append((i, j, a, b))
+                d_min = min(d_min, math.sqrt(d @ d))
+    G = np.array(rows).reshape(-1, n)
+    ee = np.array([P[2] for P in points])
+    qmax = sc.qdot_max
+    return DenseQP(H, f, G, np.array(h), -qmax, qmax.copy(), keys, ee, d_min)
+
+
+def naive_solve(qp: DenseQP, solver: str = "daqp") -> np.ndarray:
+    """x of the QP by a fresh dense qpsolvers.solve_qp call (zeros if it finds none)."""
+    x = qpsolvers.solve_qp(qp.H, qp.f, qp.G, qp.h, lb=qp.lb, ub=qp.ub, solver=solver)
+    return np.zeros(qp.f.shape[0]) if x is None else x
+
+
+@dataclass
+class NaiveTrace:
+    """q (S, N, 2) [rad] at the start of each step, dq (S, 2N) [rad/s], ee (S, N, 2) [m],
+    d_min (S,) [m], step_ns (S,) the wall time of build + solve + Euler + record."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    ee: np.ndarray
+    d_min: np.ndarray
+    step_ns: np.ndarray
+
+
+def naive_run(sc: Scenario, steps: int | None = None, solver: str = "daqp") -> NaiveTrace:
+    """The naive closed loop from sc.q0: loop_build, naive_solve, q += dt x, append to lists."""
+    S = sc.n_steps if steps is None else steps
+    N, dt = sc.n_robots, sc.dt
+    q = sc.q0.copy()
+    q_log, dq_log, ee_log, dmin_log = [], [], [], []
+    step_ns = np.zeros(S, dtype=np.int64)
+    clock = time.perf_counter_ns
+    for k in range(S):
+        t0 = clock()
+        qp = loop_build(sc, q, k * dt)
+        x = naive_solve(qp, solver)
+        q_log.append(q)
+        dq_log.append(x)
+        ee_log.append(qp.ee)
+        dmin_log.append(qp.d_min)
+        q = q + dt * x.reshape(N, 2)
+        step_ns[k] = clock() - t0
+    return NaiveTrace(
+        q=np.array(q_log),
+        dq=np.array(dq_log),
+        ee=np.array(ee_log),
+        d_min=np.array(dmin_log),
+        step_ns=step_ns,
+    )

@@ -1,0 +1,200 @@
+"""`scara-qp bench --quick` once on a small sweep: summary.csv, the tables, environment.json,
+README.md and the figures; and the packaged default sweep's task list."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from scara_qp.backends import REGISTRY, available, parse_spec
+from scara_qp.cli import main
+from scara_qp.harness import KEY_COLUMNS
+from scara_qp.scenario import MODELS
+from scara_qp.sweep import read_sweep
+
+SWEEP = """\
+name = "smoke"
+repeats = 2
+quick_duration = 0.2
+
+[[group]]
+label = "smoke"
+scenarios = ["paper-encounter"]
+models = ["points"]
+backends = ["daqp", "rnn", "osqp"]
+profiles = ["default", "high"]
+"""
+BACKENDS = ["daqp", "rnn", "osqp"]
+PROFILES = ["default", "high"]
+REPEATS = 2
+METRIC_COLUMNS = [
+    "tracking_rms",
+    "min_link_clearance",
+    "max_constraint_violation",
+    "success_rate",
+    "solve_us_median",
+    "opt_error_max",
+    "timing_valid",
+]
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, str]:
+    root = tmp_path_factory.mktemp("bench")
+    sweep, out = root / "smoke.toml", root / "results"
+    sweep.write_text(SWEEP)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["bench", str(sweep), "--out", str(out), "--quick"])
+    assert rc == 0
+    return sweep, out, buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def summary(bench: tuple[Path, Path, str]) -> pd.DataFrame:
+    return pd.read_csv(bench[1] / "summary.csv")
+
+
+def test_bench_prints_run_count(bench: tuple[Path, Path, str]) -> None:
+    _, out, stdout = bench
+    n = len(BACKENDS) * len(PROFILES) * REPEATS
+    assert stdout.strip() == f"{n} runs of sweep smoke -> {out} (0 failed runs)"
+
+
+def test_summary_csv_one_row_per_task(summary: pd.DataFrame) -> None:
+    for c in KEY_COLUMNS + METRIC_COLUMNS + ["error"]:
+        assert c in summary.columns, c
+    assert list(summary.columns[: len(KEY_COLUMNS)]) == KEY_COLUMNS
+    keys = ["scenario", "model", "backend", "profile", "repeat"]
+    assert not summary.duplicated(keys).any()
+    got = set(summary[keys].itertuples(index=False, name=None))
+    want = {
+        ("paper-encounter", "points", b, p, r)
+        for b in BACKENDS
+        for p in PROFILES
+        for r in range(REPEATS)
+    }
+    assert got == want
+    assert summary["error"].isna().all()  # no failed run
+    assert (summary["group"] == "smoke").all()
+
+
+def test_summary_csv_metric_values(summary: pd.DataFrame) -> None:
+    acc = summary[summary["repeat"] == 0]
+    timing = summary[summary["repeat"] > 0]
+    # repeat 0 solves the reference: optimality error there, timings flagged invalid
+    assert np.isfinite(acc["opt_error_max"]).all()
+    assert timing["opt_error_max"].isna().all()
+    assert not acc["timing_valid"].astype(bool).any()
+    assert timing["timing_valid"].astype(bool).all()
+    assert ((summary["success_rate"] >= 0) & (summary["success_rate"] <= 1)).all()
+    assert (summary["tracking_rms"] > 0).all() and (summary["tracking_rms"] < 0.01).all()
+    assert (summary["min_link_clearance"] >= 0.03).all()  # d0 held by every backend
+    assert (summary["max_constraint_violation"] < 1e-6).all()
+    assert (summary["solve_us_median"] > 0).all()
+    assert (summary["steps"] == 200).all()  # quick_duration 0.2 s at dt 1 ms
+    exact = summary[summary["backend"] == "daqp"]
+    assert (exact["success_rate"] == 1.0).all()
+    assert (exact["opt_error_max"].dropna() < 1e-9).all()
+    # the profile reaches the backend's tolerance knob
+    osqp = summary[summary["backend"] == "osqp"].set_index(["profile", "repeat"])
+    assert osqp.loc[("high", 0), "spec"] == "osqp:eps=1e-09"
+    assert osqp.loc[("default", 0), "spec"] == "osqp"
+
+
+def test_summary_md_tables(bench: tuple[Path, Path, str]) -> None:
+    text = (bench[1] / "summary.md").read_text()
+    assert "**paper-encounter, points model, default settings**" in text
+    assert "**Ranking, default settings" in text and "**Ranking, high settings" in text
+    # the comparison table: one row per backend; some cell bold beyond the captions
+    for b in BACKENDS:
+        assert re.search(rf"^\| {re.escape(b)} \|", text, flags=re.MULTILINE), b
+    cells = [line for line in text.splitlines() if line.startswith("|")]
+    assert any("**" in line for line in cells)
+    assert "| backend | tracking RMS [mm]" in text
+
+
+def test_summary_tex_booktabs(bench: tuple[Path, Path, str]) -> None:
+    text = (bench[1] / "summary.tex").read_text()
+    n_tables = 1 + len(PROFILES)  # one comparison, one ranking per profile
+    for cmd in (r"\begin{table}", r"\toprule", r"\midrule", r"\bottomrule", r"\end{tabular}"):
+        assert text.count(cmd) == n_tables, cmd
+    assert r"\textbf{" in text
+    assert "paper-encounter, points model, default settings" in text
+    # underscores are escaped: LaTeX would reject a bare one outside math
+    assert not re.search(r"(?<!\\)_", text)
+
+
+def test_environment_json(bench: tuple[Path, Path, str]) -> None:
+    env = json.loads((bench[1] / "environment.json").read_text())
+    for key in ("cpu", "python", "versions", "date", "commit"):
+        assert key in env, key
+    assert env["cpu"] and env["python"].count(".") == 2
+    assert env["versions"]["daqp"] and env["versions"]["osqp"]
+    assert env["commit"] is None or re.fullmatch(r"[0-9a-f]{40}", env["commit"])
+    assert re.match(r"\d{4}-\d\d-\d\dT\d\d:\d\d", env["date"])
+    assert env["quick"] is True and env["sweep"] == "smoke"
+
+
+def test_readme_and_figures(bench: tuple[Path, Path, str]) -> None:
+    out = bench[1]
+    readme = (out / "README.md").read_text()
+    refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", readme)
+    assert refs, "README.md references no figure"
+    for ref in refs:
+        assert ref.startswith("figures/"), ref
+        assert (out / ref).is_file(), ref
+    figs = {p.name for p in (out / "figures").glob("*.png")}
+    for name in ("paper-encounter_points_compare.png", "paper-encounter_points_runtime.png"):
+        assert name in figs, figs
+        assert f"figures/{name}" in refs
+        assert (out / "figures" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "--quick" in readme and "## Tables" in readme
+
+
+def test_bench_resumes_without_rerunning(bench: tuple[Path, Path, str]) -> None:
+    """A second bench into the same folder finds every row done and keeps summary.csv."""
+    sweep, out, _ = bench
+    before = (out / "summary.csv").read_bytes()
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["bench", str(sweep), "--out", str(out), "--quick"]) == 0
+    assert (out / "summary.csv").read_bytes() == before
+    assert time.perf_counter() - t0 < 30
+
+
+def test_default_sweep_task_list() -> None:
+    """The packaged default sweep (too slow to run here in quick mode: about 60 s on 2 cores)
+    covers both paper scenarios, the three models, the rnn at k0 = 1e3, 1e4, 1e5 and every
+    installed backend."""
+    sweep = read_sweep()
+    tasks = sweep.tasks
+    assert {t.scenario for t in tasks} >= {"paper-free", "paper-encounter"}
+    assert {t.model for t in tasks if t.scenario == "paper-encounter"} == set(MODELS)
+    installed = set(available())
+    assert installed, "no backend installed"
+    for scen, model in [("paper-free", "points")] + [("paper-encounter", m) for m in MODELS]:
+        specs = {t.backend for t in tasks if (t.scenario, t.model) == (scen, model)}
+        assert installed <= specs, (scen, model, installed - specs)
+    default_k0 = REGISTRY["rnn"].options["k0"].default
+    k0 = set()
+    for t in tasks:
+        name, opts = parse_spec(t.backend)
+        if name == "rnn" and t.scenario == "paper-free" and t.profile == "default":
+            k0.add(float(opts.get("k0", default_k0)))
+    assert {1e3, 1e4, 1e5} <= k0
+    for scen in ("paper-free", "paper-encounter"):
+        profiles = {t.profile for t in tasks if (t.scenario, t.model) == (scen, "points")}
+        assert profiles == {"default", "high", "low"}, scen
+    assert {t.repeat for t in tasks} == set(range(sweep.repeats)) and sweep.repeats >= 2
+    assert len({t.key for t in tasks}) == len(tasks)
+    assert math.isfinite(sweep.quick_duration) and sweep.quick_duration > 0

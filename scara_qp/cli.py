@@ -86,6 +86,9 @@ def cmd_list(args: argparse.Namespace) -> int:
     from .backends import REGISTRY, installed
     from .scenario import preset_names
 
+    if args.markdown:
+        print(backends_markdown())
+        return 0
     print("presets:")
     for name in preset_names():
         print(f"  {name}")
@@ -99,6 +102,24 @@ def cmd_list(args: argparse.Namespace) -> int:
 
     print(f"  qpsolvers:<solver> for {', '.join(qpsolvers.available_solvers)}")
     return 0
+
+
+def backends_markdown() -> str:
+    """The README's backend table, generated from the registry (`scara-qp list --markdown`)."""
+    from .backends import REGISTRY
+
+    lines = ["| backend | what it is | options (default) |", "|---|---|---|"]
+    for name, cls in REGISTRY.items():
+        paragraph = " ".join((cls.__doc__ or "").strip().split("\n\n")[0].split())
+        doc = paragraph.split(". ")[0].rstrip(".") + "."
+        opts = "<br>".join(f"`{k}` ({o.default}): {o.doc}" for k, o in cls.options.items())
+        cells = [f"`{name}`", doc, opts or "none"]
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    lines.append(
+        "| `qpsolvers:<solver>` | any solver qpsolvers finds installed, through "
+        "`qpsolvers.solve_problem` | `eps`, `sparse` where the solver has them |"
+    )
+    return "\n".join(lines)
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -179,6 +200,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=int, default=20, help="frames per second (default 20)")
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("list", help="show presets and backends")
+    p.add_argument(
+        "--markdown", action="store_true", help="print the backend table of the README instead"
+    )
     p.set_defaults(func=cmd_list)
     return top
 

@@ -19,7 +19,7 @@ import pytest
 
 from scara_qp import scenario
 from scara_qp.backends import REGISTRY, Status, make_backend
-from scara_qp.cli import main
+from scara_qp.cli import backends_markdown, main
 from scara_qp.metrics import summarize
 from scara_qp.simulate import simulate
 
@@ -114,29 +114,13 @@ def test_console_script_list_matches_in_process(capsys: pytest.CaptureFixture[st
     assert proc.stdout == out
 
 
-def _readme_backend_section() -> str | None:
-    """The README's backend section (heading containing 'backend' up to the next heading)."""
-    readme = ROOT / "README.md"
-    if not readme.is_file():
-        return None
-    text = readme.read_text(encoding="utf-8")
-    m = re.search(r"^(#+)[^\n]*backend[^\n]*\n(.*?)(?=^#{1,6} |\Z)", text, re.I | re.M | re.S)
-    return m.group(2) if m else None
-
-
-def test_readme_backend_list_matches_registry() -> None:
-    if not (ROOT / "README.md").is_file():
-        pytest.skip("no README.md at the repository root yet: nothing to compare with REGISTRY")
-    section = _readme_backend_section()
-    if section is None:
-        pytest.skip("README.md has no section whose heading mentions backends")
-    # names the section lists: the first `code` of each list item or table row
-    listed = re.findall(r"^\s*(?:[-*]|\|)\s*`([^`]+)`", section, flags=re.MULTILINE)
-    listed = [n.split(":")[0] if not n.startswith("qpsolvers:") else n for n in listed]
-    registry_like = [n for n in listed if not n.startswith("qpsolvers:")]
-    assert set(registry_like) == set(REGISTRY), (
-        f"README lists {sorted(set(registry_like))}, REGISTRY has {sorted(REGISTRY)}"
-    )
+def test_readme_backend_table_is_the_registry() -> None:
+    """README's backend table is `scara-qp list --markdown`, generated from the registry."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    table = backends_markdown()
+    assert table in readme
+    for name in REGISTRY:
+        assert f"| `{name}` |" in table
 
 
 # ---- run --------------------------------------------------------------------------------------

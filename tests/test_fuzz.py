@@ -1,0 +1,217 @@
+"""Fuzzing (issue: reliability): random valid scenarios, every backend, a few hundred steps.
+
+Hypothesis builds the raw scenario table the way scara_qp/generate.py does (bases on a jittered
+grid, so distinct; one circle, line or hold per robot inside its reachable annulus; q0 from IK;
+allow_unsafe_start = false), and lets scenario.validate filter what it rejects (an unsafe start,
+a line that cuts the inner hole). Each scenario runs 200 steps (dt 1e-3, duration 0.2) with
+every registered backend: no exception, nothing non-finite, commands inside the velocity box,
+and for exact backends the barrier rows hold at every step the backend solved without fallback.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from scara_qp import scenario
+from scara_qp.backends import REGISTRY, Status, available, make_backend
+from scara_qp.errors import ConfigError
+from scara_qp.simulate import FALLBACKS, Trace, simulate
+
+BACKENDS = available()
+EXACT = [b for b in BACKENDS if REGISTRY[b].exact]
+VIOLATION_TOL = 1e-6  # [-] barrier rows of an exact backend's solved answer
+MARGIN = 0.01  # [m] paths keep this far inside the reachable annulus
+STATUSES = {s.value for s in Status}
+
+
+def _f(x: float, digits: int = 6) -> float:
+    """A plain float with few digits: the scenario stays readable in a failure report."""
+    return round(float(x), digits)
+
+
+def _polar(base: list[float], r: float, theta: float) -> list[float]:
+    return [_f(base[0] + r * math.cos(theta)), _f(base[1] + r * math.sin(theta))]
+
+
+@st.composite
+def trajectories(draw: st.DrawFn, base: list[float], inner: float, outer: float) -> dict:
+    """A circle, line or hold of one robot, drawn inside its annulus [inner, outer] [m]."""
+    lo, hi = inner + MARGIN, outer - MARGIN
+    kind = draw(st.sampled_from(["circle", "line", "hold"]))
+    theta = draw(st.floats(-math.pi, math.pi))
+    if kind == "hold":
+        return {"kind": "hold", "point": _polar(base, draw(st.floats(lo, hi)), theta)}
+    if kind == "line":
+        r1, r2 = draw(st.floats(lo, hi)), draw(st.floats(lo, hi))
+        turn = draw(st.floats(-0.4, 0.4))  # a short chord: rarely cuts the inner hole
+        return {
+            "kind": "line",
+            "start": _polar(base, r1, theta),
+            "end": _polar(base, r2, theta + turn),
+            "period": _f(draw(st.floats(0.5, 8.0))),
+        }
+    rc = draw(st.floats(lo + 0.005, hi - 0.005))
+    radius = draw(st.floats(0.1, 1.0)) * min(rc - lo, hi - rc)
+    return {
+        "kind": "circle",
+        "center": _polar(base, rc, theta),
+        "radius": _f(max(radius, 1e-3)),
+        "period": _f(draw(st.floats(1.0, 10.0))),
+        "phase": _f(draw(st.floats(-math.pi, math.pi))),
+        "direction": draw(st.sampled_from(["ccw", "cw"])),
+    }
+
+
+@st.composite
+def raw_scenarios(draw: st.DrawFn) -> dict[str, Any]:
+    """The raw TOML table of a random scenario with 2 to 8 robots."""
+    n = draw(st.integers(2, 8))
+    cols = draw(st.integers(1, n))
+    spacing = draw(st.floats(0.35, 0.9))  # [m] > 2 * jitter: the bases are distinct
+    robots = []
+    for k in range(n):
+        row, col = divmod(k, cols)
+        base = [
+            _f(col * spacing + draw(st.floats(-0.05, 0.05))),
+            _f(row * spacing + draw(st.floats(-0.05, 0.05))),
+        ]
+        links = [_f(draw(st.floats(0.15, 0.4))), _f(draw(st.floats(0.1, 0.35)))]
+        inner, outer = abs(links[0] - links[1]), links[0] + links[1]
+        robots.append(
+            {
+                "base": base,
+                "links": links,
+                "elbow": draw(st.sampled_from(["positive", "negative"])),
+                "trajectory": draw(trajectories(base, inner, outer)),
+            }
+        )
+    return {
+        "name": "fuzz",
+        "dt": 0.001,
+        "duration": 0.2,
+        "safety": {
+            "model": draw(st.sampled_from(list(scenario.MODELS))),
+            "d0": _f(draw(st.floats(0.01, 0.05))),
+            "gain": _f(draw(st.floats(1.0, 20.0))),
+            "link_radius": _f(draw(st.floats(0.0, 0.02))),
+            "allow_unsafe_start": False,
+            "cull": draw(st.booleans()),
+        },
+        "control": {
+            "feedback_gain": _f(draw(st.floats(0.0, 10.0))),
+            "regularization": _f(draw(st.floats(1e-4, 1e-2)), 8),
+            "qdot_max": _f(draw(st.floats(1.0, 5.0))),
+        },
+        "robots": robots,
+    }
+
+
+def check_trace(tr: Trace, sc: scenario.Scenario, backend: str) -> None:
+    S = sc.n_steps
+    assert tr.n_steps == S == 200
+    for name in ("q", "dq", "ee"):
+        assert np.isfinite(getattr(tr, name)).all(), f"{backend}: non-finite {name}"
+    # the command never leaves the velocity box, whatever the backend or the fallback did
+    assert (np.abs(tr.dq) <= sc.qdot_max + 1e-12).all(), backend
+    assert set(tr.status.astype(str)) <= STATUSES, backend
+    assert ((tr.fallback >= 0) & (tr.fallback < len(FALLBACKS))).all()
+    # a stopped step applies exactly zero
+    assert (tr.dq[tr.fallback == FALLBACKS.index("stop")] == 0).all()
+    if REGISTRY[backend].exact:
+        solved = (tr.fallback == 0) & (tr.status.astype(str) == Status.SOLVED.value)
+        worst = tr.max_violation[solved].max(initial=0.0)
+        assert worst <= VIOLATION_TOL, f"{backend}: barrier violated by {worst:.3g}"
+
+
+@settings(
+    max_examples=12,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(raw=raw_scenarios())
+def test_random_valid_scenarios_run_with_every_backend(raw: dict[str, Any]) -> None:
+    try:
+        sc = scenario.validate(raw, "fuzz")
+    except ConfigError:
+        assume(False)  # an unsafe start or an unreachable line: not a valid scenario
+        raise
+    # the generated table is valid and survives its own TOML round trip
+    assert scenario.validate(scenario._parse(sc.to_toml(), "fuzz"), "fuzz").raw == sc.raw
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # solvers' chatter on hard steps is not a failure
+        for backend in BACKENDS:
+            check_trace(simulate(sc, make_backend(backend)), sc, backend)
+
+
+def test_strategy_covers_the_space() -> None:
+    """The strategy reaches 2 and 8 robots, every model and every trajectory kind, and most
+    draws are valid (the filter rejects a minority): a strategy that collapsed to one corner
+    would make the fuzz test above pass vacuously."""
+    seen_n, seen_models, seen_kinds, valid, total = set(), set(), set(), 0, 0
+
+    @settings(max_examples=150, deadline=None, derandomize=True, database=None)
+    @given(raw=raw_scenarios())
+    def collect(raw: dict[str, Any]) -> None:
+        nonlocal valid, total
+        total += 1
+        seen_n.add(len(raw["robots"]))
+        seen_models.add(raw["safety"]["model"])
+        seen_kinds.update(r["trajectory"]["kind"] for r in raw["robots"])
+        try:
+            scenario.validate(raw, "fuzz")
+            valid += 1
+        except ConfigError:
+            pass
+
+    collect()
+    assert {2, 8} <= seen_n
+    assert seen_models == set(scenario.MODELS)
+    assert seen_kinds == {"circle", "line", "hold"}
+    assert valid >= total // 2, (valid, total)
+
+
+@pytest.mark.parametrize("backend", EXACT)
+def test_exact_backends_hold_the_barrier_on_a_dense_random_scene(backend: str) -> None:
+    """One fixed, crowded scene (8 robots, spacing 0.4 m) where barriers bind within 200 steps:
+    the violation check of the fuzz test is not vacuous there."""
+    raw = dense_scene()
+    sc = scenario.validate(raw, "dense")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tr = simulate(sc, make_backend(backend))
+    check_trace(tr, sc, backend)
+    assert tr.active.max() > 0  # some barrier row binds
+
+
+def dense_scene() -> dict[str, Any]:
+    """8 robots in one row, 0.4 m apart, neighbours' end effectors moving toward each other."""
+    robots = []
+    for k in range(8):
+        base = [0.4 * k, 0.0]
+        robots.append(
+            {
+                "base": base,
+                "links": [0.3, 0.25],
+                "elbow": "positive" if k % 2 == 0 else "negative",
+                "trajectory": {
+                    "kind": "line",
+                    "start": [base[0] + (0.05 if k % 2 == 0 else -0.05), 0.3],
+                    "end": [base[0] + (0.2 if k % 2 == 0 else -0.2), 0.3],
+                    "period": 0.4,
+                },
+            }
+        )
+    return {
+        "dt": 0.001,
+        "duration": 0.2,
+        "safety": {"model": "points", "d0": 0.05, "gain": 10.0},
+        "robots": robots,
+    }

@@ -136,7 +136,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     )
     close()
     env = environment(
-        sweep=sweep.name, sweep_file=sweep.source, quick=args.quick, workers=args.workers,
+        sweep=sweep.name,
+        sweep_file=sweep.source,
+        quick=args.quick,
+        workers=args.workers,
         scheduler=args.scheduler,
     )
     write_report(df, sweep, out, env)
@@ -186,11 +189,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results", help="results folder (default results/)")
     p.add_argument("--quick", action="store_true", help="the same runs on shortened scenarios")
     p.add_argument(
-        "--workers", type=int, default=1,
+        "--workers",
+        type=int,
+        default=1,
         help="processes for the accuracy runs (timing runs always run one at a time)",
     )
     p.add_argument(
-        "--scheduler", metavar="ADDRESS",
+        "--scheduler",
+        metavar="ADDRESS",
         help="send the accuracy runs to this Dask distributed scheduler instead",
     )
     p.set_defaults(func=cmd_bench)

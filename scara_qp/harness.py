@@ -97,10 +97,16 @@ def save_trace(trace: Trace, path: Path) -> None:
 
     buf = io.BytesIO()
     np.savez_compressed(
-        buf, t=trace.t, q=trace.q.astype(np.float32), ee=trace.ee.astype(np.float32),
-        ref=trace.ref.astype(np.float32), solve_us=(trace.solve_ns / 1e3).astype(np.float32),
-        min_point_distance=trace.min_point_distance, min_link_clearance=trace.min_link_clearance,
-        max_multiplier=trace.max_multiplier.astype(np.float32), scenario=trace.scenario.to_toml(),
+        buf,
+        t=trace.t,
+        q=trace.q.astype(np.float32),
+        ee=trace.ee.astype(np.float32),
+        ref=trace.ref.astype(np.float32),
+        solve_us=(trace.solve_ns / 1e3).astype(np.float32),
+        min_point_distance=trace.min_point_distance,
+        min_link_clearance=trace.min_link_clearance,
+        max_multiplier=trace.max_multiplier.astype(np.float32),
+        scenario=trace.scenario.to_toml(),
         backend=trace.backend,
     )
     atomic_write(path, buf.getvalue())

@@ -49,15 +49,30 @@ def load_trace(path: Path) -> Trace:
     nan = np.full(S, np.nan)
     zeros = np.zeros(S, dtype=np.int64)
     return Trace(
-        scenario=sc, backend=str(data["backend"]), t=data["t"], q=data["q"].astype(float),
-        dq=np.full((S, 2 * sc.n_robots), np.nan), ee=data["ee"].astype(float),
-        ref=data["ref"].astype(float), build_ns=zeros, solve_ns=(data["solve_us"] * 1e3).astype(
-            np.int64
-        ), step_ns=zeros, solver_time=nan, status=np.full(S, "", dtype=object), fallback=zeros,
-        iterations=zeros, rows=zeros, active=zeros,
-        min_point_distance=data["min_point_distance"], min_link_clearance=data["min_link_clearance"],
-        max_violation=nan, max_multiplier=data["max_multiplier"].astype(float), primal=nan,
-        dual=nan, gap=nan, opt_error=nan,
+        scenario=sc,
+        backend=str(data["backend"]),
+        t=data["t"],
+        q=data["q"].astype(float),
+        dq=np.full((S, 2 * sc.n_robots), np.nan),
+        ee=data["ee"].astype(float),
+        ref=data["ref"].astype(float),
+        build_ns=zeros,
+        solve_ns=(data["solve_us"] * 1e3).astype(np.int64),
+        step_ns=zeros,
+        solver_time=nan,
+        status=np.full(S, "", dtype=object),
+        fallback=zeros,
+        iterations=zeros,
+        rows=zeros,
+        active=zeros,
+        min_point_distance=data["min_point_distance"],
+        min_link_clearance=data["min_link_clearance"],
+        max_violation=nan,
+        max_multiplier=data["max_multiplier"].astype(float),
+        primal=nan,
+        dual=nan,
+        gap=nan,
+        opt_error=nan,
     )
 
 
@@ -99,7 +114,8 @@ def figures(df: pd.DataFrame, out: Path, per_backend: bool = True) -> list[Path]
         if times:
             made.append(
                 plots.runtime_distribution(
-                    times, figdir / f"{scen}_{model}_runtime.png",
+                    times,
+                    figdir / f"{scen}_{model}_runtime.png",
                     f"{scen}, {model}: solve time per step (timing repeats)",
                 )
             )
@@ -127,12 +143,18 @@ def write_report(df: pd.DataFrame, sweep: Sweep, out: Path, env: dict[str, Any])
     made = figures(df, out, per_backend=not env.get("quick"))
     head = README_HEAD.format(
         mode=f"sweep {sweep.name}" + (", --quick" if env.get("quick") else ""),
-        commit=env.get("commit"), dirty=" (with uncommitted changes)" if env.get("dirty") else "",
-        date=env["date"], cpu=env["cpu"], cores=env["cores"], python=env["python"],
-        timing_repeats=sweep.repeats - 1, warmup=WARMUP_STEPS,
+        commit=env.get("commit"),
+        dirty=" (with uncommitted changes)" if env.get("dirty") else "",
+        date=env["date"],
+        cpu=env["cpu"],
+        cores=env["cores"],
+        python=env["python"],
+        timing_repeats=sweep.repeats - 1,
+        warmup=WARMUP_STEPS,
         accuracy_mode=(
-            f"ran on {env['workers']} worker processes" if env.get("workers", 1) > 1 else
-            "ran serially too"
+            f"ran on {env['workers']} worker processes"
+            if env.get("workers", 1) > 1
+            else "ran serially too"
         ),
     )
     body = [head, "## Tables", "", *[t.markdown() for t in tables], "## Figures", ""]

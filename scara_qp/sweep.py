@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import tomllib
+from collections import Counter
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -109,14 +110,18 @@ def read_sweep(path: str | None = None) -> Sweep:
         group = s.table(group_raw, GROUP, src, where)
         for k, model in enumerate(group["models"]):
             if model not in MODELS:
-                raise ConfigError(src, f"{where}.models[{k}]", f"must be one of {', '.join(MODELS)}")
+                raise ConfigError(
+                    src, f"{where}.models[{k}]", f"must be one of {', '.join(MODELS)}"
+                )
         for k, prof in enumerate(group["profiles"]):
             if prof not in PROFILES:
                 raise ConfigError(
                     src, f"{where}.profiles[{k}]", f"must be one of {', '.join(PROFILES)}"
                 )
-        backends = [b for spec in group["backends"] for b in (all_backends() if spec == "all" else [spec])]
-        for k, spec in enumerate(backends):
+        backends = [
+            b for spec in group["backends"] for b in (all_backends() if spec == "all" else [spec])
+        ]
+        for spec in backends:
             try:
                 make_backend(spec)
             except ScaraQPError as e:
@@ -130,8 +135,7 @@ def read_sweep(path: str | None = None) -> Sweep:
             group["scenarios"], group["models"], backends, group["profiles"], range(top["repeats"])
         ):
             tasks.append(Task(group["label"], scen, model, spec, prof, rep, tuple(group["set"])))
-    keys = [t.key for t in tasks]
-    dupes = {k for k in keys if keys.count(k) > 1}
+    dupes = {k for k, c in Counter(t.key for t in tasks).items() if c > 1}
     if dupes:
         raise ConfigError(src, "group", f"the same run appears twice: {sorted(dupes)[0]}")
     return Sweep(top["name"], top["repeats"], top["quick_duration"], tuple(tasks), src)

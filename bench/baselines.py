@@ -42,15 +42,14 @@ class DenseQP:
 def forward(base: np.ndarray, links: np.ndarray, q: np.ndarray) -> tuple[list, list]:
     """Critical points p0, p1, p2 (2,) [m] and their Jacobians (2, 2) [m/rad] of one robot."""
     l1, l2 = links
-    u1 = np.array([math.cos(q[0]), math.sin(q[0])])
-    u12 = np.array([math.cos(q[0] + q[1]), math.sin(q[0] + q[1])])
-    du1, du12 = np.array([-u1[1], u1[0]]), np.array([-u12[1], u12[0]])
+    c1, s1 = math.cos(q[0]), math.sin(q[0])
+    c12, s12 = math.cos(q[0] + q[1]), math.sin(q[0] + q[1])
     p0 = base.copy()
-    p1 = p0 + l1 * u1
-    p2 = p1 + l2 * u12
+    p1 = p0 + np.array([l1 * c1, l1 * s1])
+    p2 = p1 + np.array([l2 * c12, l2 * s12])
     J0 = np.zeros((2, 2))
-    J1 = np.column_stack([l1 * du1, np.zeros(2)])
-    J2 = np.column_stack([l1 * du1 + l2 * du12, l2 * du12])
+    J1 = np.array([[-l1 * s1, 0.0], [l1 * c1, 0.0]])
+    J2 = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
     return [p0, p1, p2], [J0, J1, J2]
 
 
@@ -90,10 +89,11 @@ def loop_build(sc: Scenario, q: np.ndarray, t: float) -> DenseQP:
                 row = np.zeros(n)
                 row[2 * i : 2 * i + 2] = -d @ jacs[i][a]
                 row[2 * j : 2 * j + 2] = d @ jacs[j][b]
+                dd = d @ d
                 rows.append(row)
-                h.append(0.5 * k1 * (d @ d - d0**2))
+                h.append(0.5 * k1 * (dd - d0**2))
                 keys.append((i, j, a, b))
-                d_min = min(d_min, math.sqrt(d @ d))
+                d_min = min(d_min, math.sqrt(dd))
     G = np.array(rows).reshape(-1, n)
     ee = np.array([P[2] for P in points])
     qmax = sc.qdot_max

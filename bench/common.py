@@ -24,6 +24,13 @@ RECORDER = "daqp"  # the backend whose closed loop makes the recorded sequences
 FAST = ("daqp", "osqp", "clarabel", "proxqp", "piqp", "piqp:sparse=true", "rnn")
 
 
+def make(spec: str):
+    """make_backend(spec), or the bench prototype of that name (bench.prototypes)."""
+    from .prototypes import PROTOTYPES
+
+    return PROTOTYPES[spec]() if spec in PROTOTYPES else make_backend(spec)
+
+
 def replay_specs() -> list[str]:
     """Every installed registry backend, plus PIQP's sparse variant (target 2)."""
     names = available()
@@ -68,7 +75,7 @@ class Replay:
 
 def replay(spec: str, qps: list[QP], dt: float, backend=None) -> Replay:
     """Solve qps in order with one fresh backend instance (start(dt) first)."""
-    b = make_backend(spec) if backend is None else backend
+    b = make(spec) if backend is None else backend
     b.start(dt)
     S = len(qps)
     wall, own = np.zeros(S, dtype=np.int64), np.full(S, np.nan)

@@ -59,3 +59,6 @@ class DAQPPresentRows(Backend):
             iterations=int(info["iterations"]),
             solver_time=float(info["solve_time"] + info["setup_time"]),
         )
+
+
+PROTOTYPES = {DAQPPresentRows.name: DAQPPresentRows}

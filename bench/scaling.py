@@ -17,11 +17,10 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
-from scara_qp.backends import make_backend
 from scara_qp.problem import Builder
 from scara_qp.simulate import simulate
 
-from .common import FAST, load, log_slope
+from .common import FAST, load, log_slope, make
 
 FAMILIES = ("line", "grid")
 SIZES = (2, 4, 8, 16, 32, 64, 128)
@@ -52,7 +51,7 @@ def one_run(family: str, n: int, spec: str, steps: int, warmup: int) -> dict:
     name = f"{family}-{n}"
     sc = load(name, (f"duration={steps * 0.001:g}",))
     start = time.perf_counter()
-    tr = simulate(sc, make_backend(spec))
+    tr = simulate(sc, make(spec))
     run_s = time.perf_counter() - start
     keep = slice(min(warmup, tr.n_steps - 1), None)
     step, own = tr.step_ns[keep] / 1e3, tr.solver_time[keep]
@@ -84,7 +83,7 @@ def probe_s(family: str, n: int, spec: str, steps: int) -> float:
     """Predicted wall time [s] of a `steps`-step run from a PROBE-step one (setup included)."""
     sc = load(f"{family}-{n}", (f"duration={steps * 0.001:g}",))
     start = time.perf_counter()
-    simulate(sc, make_backend(spec), steps=PROBE)
+    simulate(sc, make(spec), steps=PROBE)
     return (time.perf_counter() - start) / PROBE * steps
 
 
@@ -166,9 +165,10 @@ def slopes(table: pd.DataFrame, n_from: int = SLOPE_FROM) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def winners(table: pd.DataFrame, exact_only: bool = False) -> pd.DataFrame:
-    """The backend with the smallest median step time at each (family, N)."""
-    t = table[table["step_us_median"].notna()]
+def winners(table: pd.DataFrame, exact_only: bool = False, exclude=()) -> pd.DataFrame:
+    """The backend with the smallest median step time at each (family, N), leaving out the
+    backends in `exclude` (and, with exact_only, those that do not solve the QP exactly)."""
+    t = table[table["step_us_median"].notna() & ~table["backend"].isin(list(exclude))]
     if exact_only:
         t = t[t["backend"].map(is_exact)]
     idx = t.groupby(["family", "n_robots"])["step_us_median"].idxmin()
@@ -177,4 +177,4 @@ def winners(table: pd.DataFrame, exact_only: bool = False) -> pd.DataFrame:
 
 def is_exact(spec: str) -> bool:
     """Whether the backend solves the QP to its tolerance (the rnn in tracking mode does not)."""
-    return bool(type(make_backend(spec)).exact)
+    return bool(type(make(spec)).exact)

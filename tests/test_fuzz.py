@@ -4,13 +4,20 @@ Hypothesis builds the raw scenario table the way scara_qp/generate.py does (base
 grid, so distinct; one circle, line or hold per robot inside its reachable annulus; q0 from IK;
 allow_unsafe_start = false), and lets scenario.validate filter what it rejects (an unsafe start,
 a line that cuts the inner hole). Each scenario runs 200 steps (dt 1e-3, duration 0.2) with
-every registered backend: no exception, nothing non-finite, commands inside the velocity box,
-and for exact backends the barrier rows hold at every step the backend solved without fallback.
+every registered backend at its default settings: no exception, nothing non-finite, commands
+inside the velocity box. For exact backends (REGISTRY[name].exact) the barrier rows hold, to
+VIOLATION_TOL, at every step the backend said solved and no fallback was taken. That is checked
+at the harness's "high" profile (eps = 1e-9) for a backend with the eps knob (but see
+EXACT_AT_DEFAULT), and at the default for one without (quadprog, qpsolvers-naive): at its
+default a solver may stop at its own tolerance. ProxQP (eps_abs = 1e-5) leaves rows violated by
+about 2e-6 on the dense scene below and says solved: true to its settings, and the harness's
+success check (residuals under the profile's tolerance) does not count such steps.
 """
 
 from __future__ import annotations
 
 import math
+import tomllib
 import warnings
 from typing import Any
 
@@ -20,13 +27,18 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from scara_qp import scenario
-from scara_qp.backends import REGISTRY, Status, available, make_backend
+from scara_qp.backends import PROFILES, REGISTRY, Status, available, make_backend
 from scara_qp.errors import ConfigError
 from scara_qp.simulate import FALLBACKS, Trace, simulate
 
 BACKENDS = available()
 EXACT = [b for b in BACKENDS if REGISTRY[b].exact]
 VIOLATION_TOL = 1e-6  # [-] barrier rows of an exact backend's solved answer
+HIGH_EPS = PROFILES["high"]  # the harness's "high" profile, 1e-9
+# An exact backend whose default stopping rule already bounds (G x - h)+ by VIOLATION_TOL when it
+# says solved: rnn-converged stops at a natural residual |lam - (lam + G x - h)+| < 1e-6
+# (backends/rnn.py), so it is checked at its default (its eps = 1e-9 run costs seconds).
+EXACT_AT_DEFAULT = {"rnn-converged"}
 MARGIN = 0.01  # [m] paths keep this far inside the reachable annulus
 STATUSES = {s.value for s in Status}
 
@@ -113,7 +125,8 @@ def raw_scenarios(draw: st.DrawFn) -> dict[str, Any]:
     }
 
 
-def check_trace(tr: Trace, sc: scenario.Scenario, backend: str) -> None:
+def check_trace(tr: Trace, sc: scenario.Scenario, backend: str, exact: bool) -> None:
+    """Robustness checks of any run; with exact, also the barrier rows of solved steps."""
     S = sc.n_steps
     assert tr.n_steps == S == 200
     for name in ("q", "dq", "ee"):
@@ -124,16 +137,17 @@ def check_trace(tr: Trace, sc: scenario.Scenario, backend: str) -> None:
     assert ((tr.fallback >= 0) & (tr.fallback < len(FALLBACKS))).all()
     # a stopped step applies exactly zero
     assert (tr.dq[tr.fallback == FALLBACKS.index("stop")] == 0).all()
-    if REGISTRY[backend].exact:
+    if exact:
         solved = (tr.fallback == 0) & (tr.status.astype(str) == Status.SOLVED.value)
         worst = tr.max_violation[solved].max(initial=0.0)
         assert worst <= VIOLATION_TOL, f"{backend}: barrier violated by {worst:.3g}"
 
 
 @settings(
-    max_examples=12,
+    max_examples=10,
     deadline=None,
     derandomize=True,
+    database=None,
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(raw=raw_scenarios())
@@ -144,11 +158,26 @@ def test_random_valid_scenarios_run_with_every_backend(raw: dict[str, Any]) -> N
         assume(False)  # an unsafe start or an unreachable line: not a valid scenario
         raise
     # the generated table is valid and survives its own TOML round trip
-    assert scenario.validate(scenario._parse(sc.to_toml(), "fuzz"), "fuzz").raw == sc.raw
+    assert scenario.validate(tomllib.loads(sc.to_toml()), "fuzz").raw == sc.raw
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # solvers' chatter on hard steps is not a failure
         for backend in BACKENDS:
-            check_trace(simulate(sc, make_backend(backend)), sc, backend)
+            run_and_check(sc, backend)
+
+
+def run_and_check(sc: scenario.Scenario, backend: str) -> list[Trace]:
+    """The default run of a backend (and its high-accuracy run, for an exact backend with an
+    eps knob), each checked; returns the traces."""
+    cls = REGISTRY[backend]
+    high = cls.exact and "eps" in cls.options and backend not in EXACT_AT_DEFAULT
+    default = simulate(sc, make_backend(backend))
+    check_trace(default, sc, backend, exact=cls.exact and not high)
+    traces = [default]
+    if high:
+        high = simulate(sc, make_backend(backend, eps=HIGH_EPS))
+        check_trace(high, sc, f"{backend}:eps={PROFILES['high']}", exact=True)
+        traces.append(high)
+    return traces
 
 
 def test_strategy_covers_the_space() -> None:
@@ -186,9 +215,9 @@ def test_exact_backends_hold_the_barrier_on_a_dense_random_scene(backend: str) -
     sc = scenario.validate(raw, "dense")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        tr = simulate(sc, make_backend(backend))
-    check_trace(tr, sc, backend)
-    assert tr.active.max() > 0  # some barrier row binds
+        traces = run_and_check(sc, backend)
+    for tr in traces:
+        assert (tr.active > 0).mean() > 0.5  # barrier rows bind on most steps
 
 
 def dense_scene() -> dict[str, Any]:

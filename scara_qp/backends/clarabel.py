@@ -8,8 +8,11 @@ factorisation are reused. With update = false a fresh solver is built each step 
 present rows only. Clarabel cannot warm start (an interior-point method starts from its own
 central point every time): there is no warm_start option.
 
-solver_time is Clarabel's solution.solve_time: the solve() call (equilibration, iterations),
-excluding the construction of the solver and the update.
+solver_time is Clarabel's solution.solve_time, which is the total of its timers: the setup of
+the solver's construction (KKT init, equilibration, presolve), solve() and post-processing.
+On the update path that setup is the first construction's, a constant offset carried by every
+later step (~60 us at N = 3), so solver_time can exceed the wall time of an update + solve.
+Clarabel's Python API gives no separate solve timer (print_timers writes to stdout only).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import scipy.sparse as sp
 from ..problem import QP
 from . import register
 from .base import EPS, Backend, Option, Solution, Status, failed
-from .osqp import candidate_matrix, same_pattern, triu_blocks, triu_values
+from .patterns import candidate_matrix, same_pattern, triu_blocks, triu_values
 
 # Every clarabel.SolverStatus member (clarabel 0.11), by name.
 STATUS = {
@@ -109,7 +112,7 @@ class Clarabel(Backend):
         if not self.settings["update"]:
             rows = np.arange(qp.m)
             self._solver = self._build(qp, qp.candidates[qp.row_id], rows)
-        elif self._solver is None or self._n != qp.n or not same_pattern(self._candidates, qp):
+        elif not same_pattern(self._candidates, qp) or qp.n != self._n:
             rows = qp.row_id
             self._solver = self._build(qp, qp.candidates, rows)
             self._candidates, self._n = qp.candidates, qp.n

@@ -26,7 +26,7 @@ import numpy as np
 from ..problem import QP
 from . import register
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
-from .osqp import same_pattern
+from .patterns import block_slots, same_pattern
 
 DAQP_INF = 1e30  # DAQP treats bounds at or beyond this as absent
 
@@ -53,15 +53,6 @@ def daqp_settings(eps: float | None, max_iter: int | None) -> dict[str, Any]:
     if max_iter is not None:
         out["iter_limit"] = max_iter
     return out
-
-
-def block_slots(N: int) -> np.ndarray:
-    """(4N,) flat C-order indices into an (2N, 2N) array of the entries of blockdiag(H_blocks),
-    in the order of H_blocks.reshape(-1)."""
-    two = np.arange(2)
-    rows = 2 * np.arange(N)[:, None, None] + two[None, :, None]
-    cols = 2 * np.arange(N)[:, None, None] + two[None, None, :]
-    return (rows * 2 * N + cols).reshape(-1)
 
 
 @register

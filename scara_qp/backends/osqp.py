@@ -18,9 +18,11 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import BackendError
 from ..problem import QP
 from . import register
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
+from .patterns import candidate_matrix, same_pattern, triu_blocks, triu_values
 
 # Every osqp.SolverStatus member (osqp 1.x), by name.
 STATUS = {
@@ -37,55 +39,16 @@ STATUS = {
     "OSQP_UNSOLVED": Status.FAILED,
 }
 
-_TRIU = (np.array([0, 0, 1]), np.array([0, 1, 1]))
-
-
-def triu_blocks(H_blocks: np.ndarray) -> sp.csc_matrix:
-    """The upper triangle of blockdiag(H_blocks) (N, 2, 2) as CSC, 3 nonzeros per robot in the
-    order of `triu_values` (column 2k: row 2k; column 2k + 1: rows 2k, 2k + 1)."""
-    N = H_blocks.shape[0]
-    indices = (2 * np.arange(N)[:, None] + _TRIU[0]).reshape(-1)
-    indptr = np.append((3 * np.arange(N)[:, None] + [0, 1]).reshape(-1), 3 * N)
-    return sp.csc_matrix((triu_values(H_blocks), indices, indptr), shape=(2 * N, 2 * N))
-
-
-def triu_values(H_blocks: np.ndarray) -> np.ndarray:
-    """(3N,) the data of `triu_blocks`: H00, H01, H11 of each robot."""
-    return H_blocks[:, _TRIU[0], _TRIU[1]].reshape(-1)
-
-
-def candidate_matrix(
-    candidates: np.ndarray, n: int, below: sp.spmatrix
-) -> tuple[sp.csc_matrix, np.ndarray]:
-    """CSC of [G over the candidate rows (R, 2) with zero values; below], and slots (R, 4): the
-    position in its data of each row's 4 entries, in the order of QP.columns / QP.values.
-    Explicit zeros are kept, so the pattern is the same whatever the values."""
-    R = candidates.shape[0]
-    cols = (2 * candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]).reshape(-1)
-    below = below.tocoo()
-    rows = np.concatenate([np.repeat(np.arange(R), 4), R + below.row])
-    cols = np.concatenate([cols, below.col])
-    order = np.lexsort((rows, cols))
-    data = np.concatenate([np.zeros(4 * R), below.data])[order]
-    indptr = np.searchsorted(cols[order], np.arange(n + 1))
-    A = sp.csc_matrix((data, rows[order], indptr), shape=(R + below.shape[0], n))
-    slots = np.empty_like(order)
-    slots[order] = np.arange(order.size)
-    return A, slots[: 4 * R].reshape(R, 4)
-
-
-def same_pattern(candidates: np.ndarray | None, qp: QP) -> bool:
-    """Whether a workspace built for `candidates` fits qp (the builder passes the same array)."""
-    if candidates is None:
-        return False
-    return candidates is qp.candidates or np.array_equal(candidates, qp.candidates)
+ADAPTIVE_RHO = (0, 1, 2, 3)  # off, every adaptive_rho_interval iterations, by time, by KKT error
 
 
 @register
 class OSQP(Backend):
-    """OSQP 1.x, sparse ADMM. polish is off by default (OSQP's own default): polishing solves
-    one extra equality-constrained system on the guessed active set, which sharpens x at
-    eps = 1e-3 but costs a factorisation each step."""
+    """OSQP 1.x, sparse ADMM; eps sets eps_abs and eps_rel. polish is off by default (OSQP's own
+    default): polishing solves one extra equality-constrained system on the guessed active set,
+    which sharpens x (1e-9 -> 1e-11 here) but costs a factorisation each step, and OSQP 1.1 then
+    prints "Polishing not needed ..." to stdout whenever no constraint is active, even with
+    verbose off."""
 
     name = "osqp"
     package = "osqp"
@@ -95,13 +58,19 @@ class OSQP(Backend):
         "max_iter": Option(int, 4000, "ADMM iteration limit (OSQP's default 4000)"),
         "polish": Option(bool, False, "polish the ADMM answer on its active set"),
         "adaptive_rho": Option(
-            int, 1, "rho adaptation: 0 off, 1 every adaptive_rho_interval iterations (default), "
-            "2 by time, 3 by KKT error"
+            int,
+            1,
+            "rho adaptation: 0 off, 1 every 50 iterations (default), 2 by time, 3 by KKT error",
         ),
     }
 
     def __init__(self, **options: Any) -> None:
         super().__init__(**options)
+        if self.settings["adaptive_rho"] not in ADAPTIVE_RHO:
+            raise BackendError(
+                f"osqp: adaptive_rho must be one of {', '.join(map(str, ADAPTIVE_RHO))}, "
+                f"got {self.settings['adaptive_rho']}"
+            )
         self.reset()
 
     def reset(self) -> None:
@@ -150,7 +119,7 @@ class OSQP(Backend):
         import osqp
 
         try:
-            if self._solver is None or qp.n != self._solver.n or not same_pattern(self._candidates, qp):
+            if not same_pattern(self._candidates, qp) or qp.n != self._solver.n:
                 self._setup(qp)
             else:
                 self._fill(qp)

@@ -24,8 +24,7 @@ import scipy.sparse as sp
 from ..problem import QP
 from . import register
 from .base import EPS, Backend, Option, Solution, Status, failed
-from .daqp import block_slots
-from .osqp import candidate_matrix, same_pattern, triu_blocks, triu_values
+from .patterns import block_slots, candidate_matrix, same_pattern, triu_blocks, triu_values
 
 # Every piqp.Status member (piqp 0.7), by name.
 STATUS = {
@@ -118,9 +117,7 @@ class PIQP(Backend):
             self._solver = self._new_solver()
             self._solver.setup(self._P, qp.f, None, None, self._G, None, self._hu, qp.lb, qp.ub)
         else:
-            self._solver.update(
-                P=self._P, c=qp.f, G=self._G, h_u=self._hu, x_l=qp.lb, x_u=qp.ub
-            )
+            self._solver.update(P=self._P, c=qp.f, G=self._G, h_u=self._hu, x_l=qp.lb, x_u=qp.ub)
         return self._solver
 
     def solve(self, qp: QP) -> Solution:

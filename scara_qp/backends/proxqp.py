@@ -3,21 +3,32 @@
 One proxsuite.proxqp.dense.QP(n, 0, R, box_constraints=True) holds every candidate row:
 C (R, n) is dense with the static pattern of the candidate rows, absent rows are zero with
 u = 1e20 (proxsuite's infinity), l = -1e20. Each step scatters the present rows into C by
-row_id and calls update(H, g, C, l, u, l_box, u_box), which keeps the workspace and the
-preconditioner computed at init (update_preconditioner = False). It is rebuilt when n or the
-candidate table changes, and after a solve that did not succeed. Warm start: WARM_START_WITH_PREVIOUS_RESULT (the previous x and z,
-aligned by candidate row); otherwise NO_INITIAL_GUESS. proxsuite's default initial guess
-(EQUALITY_CONSTRAINED_INITIAL_GUESS) is never used: after an update it can return a point
-with z > 0 on an inactive row and still report solved (proxsuite 0.8, duality gap unchecked).
+row_id and calls update(H, g, C, l, u, l_box, u_box), which keeps the workspace, the previous
+result and the Ruiz scaling computed at init (update_preconditioner=True would recompute it, at
+~2x the cost of the whole step at N = 10). The workspace is rebuilt when n or the candidate
+table changes, and after a solve that did not succeed.
+
+Warm start: WARM_START_WITH_PREVIOUS_RESULT (the previous x and z, aligned by candidate row),
+else NO_INITIAL_GUESS. proxsuite 0.8 stops on primal and dual residuals and a duality gap that
+leaves out rows it deems inactive, and in a reused workspace it misleads: warm started it can
+stop with z > 0 on an inactive row (x off by up to 2.7, reported solved) and report feasible
+QPs infeasible; cold, with the scaling of an earlier QP, it too reports feasible QPs
+infeasible. So an answer from a reused workspace is kept only when solved and its duality gap
+(computed here) is within 10 eps of its largest term; otherwise the QP is re-solved in a fresh
+workspace from NO_INITIAL_GUESS (both solves count in iterations and solver_time). proxsuite's
+default initial guess (EQUALITY_CONSTRAINED_INITIAL_GUESS) is never used: after an update it
+too returns z > 0 on inactive rows and reports solved. check_duality_gap is on (tolerances eps,
+else 1e-4 absolute).
 
 Duals: results.z has R + n entries, the candidate rows then the box, signed like OSQP's
 (positive at an upper bound, negative at a lower bound): H x + g + C^T z[:R] + z[R:] = 0, so
-z_box = z[R:] as it comes. solver_time is info.solve_time [us] (the solve() call, with
+z_box = z[R:] as it comes. solver_time is info.solve_time [us -> s] (the solve() call, with
 compute_timings on), excluding update() (info.setup_time).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -25,7 +36,7 @@ import numpy as np
 from ..problem import QP
 from . import register
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
-from .osqp import same_pattern
+from .patterns import same_pattern
 
 # Every proxsuite.proxqp.QPSolverOutput member (proxsuite 0.8), by name.
 STATUS = {
@@ -39,6 +50,7 @@ STATUS = {
 }
 
 INFINITY = 1e20  # proxsuite treats |bound| >= 1e20 as no bound
+GAP_TOL = 1e-4  # the duality-gap tolerance at default settings (ProxQP's eps_duality_gap_abs)
 
 
 @register
@@ -96,22 +108,44 @@ class ProxQP(Backend):
         self._u[qp.row_id] = qp.h
 
     def solve(self, qp: QP) -> Solution:
-        if self._solver is None or self._C.shape[1] != qp.n or not same_pattern(
-            self._candidates, qp
-        ):
-            self._setup(qp)
-        else:
+        reused = same_pattern(self._candidates, qp) and qp.n == self._C.shape[1]
+        if reused:
             self._fill(qp)
             self._solver.update(
                 H=qp.H, g=qp.f, C=self._C, l=self._l, u=self._u, l_box=qp.lb, u_box=qp.ub
             )
+        else:
+            self._setup(qp)
+        sol = self._run(qp)
+        if reused and not (sol.status is Status.SOLVED and self._complementary(sol, qp)):
+            sol = self._afresh(qp, sol)
+        if sol.status is not Status.SOLVED:
+            self.reset()  # the next step starts afresh, not from a diverged iterate
+        return sol
+
+    def _afresh(self, qp: QP, first: Solution) -> Solution:
+        """Re-solve in a fresh workspace from no initial guess; iterations and time count both
+        solves. (NO_INITIAL_GUESS in the used workspace is not enough: it can stall at max_iter.)"""
+        from proxsuite import proxqp
+
+        self._setup(qp)
+        s = self._solver.settings
+        mode, s.initial_guess = s.initial_guess, proxqp.InitialGuess.NO_INITIAL_GUESS
+        again = self._run(qp)
+        s.initial_guess = mode
+        return replace(
+            again,
+            iterations=again.iterations + first.iterations,
+            solver_time=(again.solver_time or 0.0) + (first.solver_time or 0.0),
+        )
+
+    def _run(self, qp: QP) -> Solution:
+        """Solve the QP held in the workspace and read its answer for qp's rows."""
         self._solver.solve()
         res = self._solver.results
         info = res.info
         status = STATUS.get(info.status.name, Status.FAILED)
         x = np.array(res.x)
-        if status not in (Status.SOLVED, Status.INACCURATE):
-            self.reset()  # a warm start from a diverged iterate misleads the next solve
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
             bad = status if status is Status.INFEASIBLE else Status.FAILED
             return failed(qp, bad, int(info.iter))
@@ -125,3 +159,13 @@ class ProxQP(Backend):
             iterations=int(info.iter),
             solver_time=float(info.solve_time) * 1e-6,
         )
+
+    def _complementary(self, sol: Solution, qp: QP) -> bool:
+        """Whether the duality gap is within 10 eps relative to its largest term (as proxsuite
+        measures it; 10x: no false alarms at the tolerance)."""
+        x = sol.x
+        Hx = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1)
+        z_ub, z_lb = np.maximum(sol.z_box, 0.0), np.maximum(-sol.z_box, 0.0)
+        terms = np.array([x @ Hx, qp.f @ x, qp.h @ sol.z, qp.ub @ z_ub, -(qp.lb @ z_lb)])
+        tol = 10 * (self.settings["eps"] or GAP_TOL)
+        return abs(terms.sum()) <= tol * max(1.0, float(np.abs(terms).max()))

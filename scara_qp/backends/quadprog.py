@@ -19,8 +19,7 @@ import numpy as np
 from ..problem import QP
 from . import register
 from .base import Backend, Solution, Status, failed
-from .daqp import block_slots
-from .osqp import same_pattern
+from .patterns import block_slots, same_pattern
 
 # quadprog's two failures, by the message of the ValueError it raises.
 STATUS = {
@@ -82,6 +81,9 @@ class Quadprog(Backend):
         if not np.isfinite(x).all():
             return failed(qp, iterations=int(iters[0]))
         return Solution(
-            x=x, z=lag[2 * n :], z_box=lag[n : 2 * n] - lag[:n], status=Status.SOLVED,
+            x=x,
+            z=lag[2 * n :],
+            z_box=lag[n : 2 * n] - lag[:n],
+            status=Status.SOLVED,
             iterations=int(iters[0]),
         )

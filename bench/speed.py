@@ -1,0 +1,183 @@
+"""`python -m bench.speed --out results`: the four speed targets measured in one run on one
+machine, written as results/speed.md (summary, pass/fail), results/speed.json (raw numbers),
+results/scaling.csv and results/figures/scaling*.png.
+
+1. whole closed-loop step at N = 3 (paper-encounter, daqp) against the naive path of
+   bench.baselines; the builder alone against the loop builder; the step against DAQP's own time.
+2. wrapper overhead: each backend's solve wall time against its own reported time, on a recorded
+   closed-loop QP sequence replayed in order (N = 3 and N = 32), and where the time goes.
+3. rnn: the compiled kernel against the numpy substep loop (time, per-step output, trajectory).
+4. scale: step time against N for line-N and grid-N (bench.scaling).
+Timings are ratios measured in the same run; absolute times depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from scara_qp.outputs import atomic_write, versions
+
+from . import scaling
+from .common import FAST
+from .prototypes import DAQPPresentRows
+from .report import report, verdict
+from .targets import START, TARGETS, log, overhead_target, rnn_target, step_target
+
+
+def machine() -> dict:
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "load_average_start": list(os.getloadavg()),
+        "versions": versions(),
+    }
+
+
+def scaling_target(steps: int, cap_s: float, budget_s: float, out: Path, sizes) -> dict:
+    specs = (*FAST, DAQPPresentRows.name)
+    table = scaling.run(
+        specs=specs, steps=steps, cap_s=cap_s, budget_s=budget_s, sizes=sizes, progress=log
+    )
+    atomic_write(out / "scaling.csv", table.to_csv(index=False))
+    from scara_qp.plots import scaling as plot_scaling
+
+    done = table[table["step_us_median"].notna()]
+    for family, name in (("grid", "scaling.png"), ("line", "scaling-line.png")):
+        part = done[done["family"] == family].copy()
+        part["backend"] = part["backend"] + f" ({family}-N)"
+        if len(part):
+            plot_scaling(part, out / "figures" / name)
+    slopes = scaling.slopes(table)
+    proto = [DAQPPresentRows.name]
+    win = scaling.winners(table, exclude=proto)
+    win_exact = scaling.winners(table, exact_only=True, exclude=proto)
+    headline = []
+    for family in table["family"].unique():
+        h = {"family": family}
+        for key, w in (("", win), ("exact_", win_exact)):
+            at = w[(w["family"] == family) & (w["n_robots"] == 64)]
+            if len(at):
+                spec = at["backend"].iloc[0]
+                s = slopes[(slopes["family"] == family) & (slopes["backend"] == spec)]
+                h |= {
+                    f"{key}backend": spec,
+                    f"{key}step_us": float(at["step_us_median"].iloc[0]),
+                    f"{key}slope": float(s["slope"].iloc[0]),
+                }
+            else:
+                h |= {f"{key}backend": None, f"{key}step_us": None, f"{key}slope": None}
+        at = table[(table["family"] == family) & (table["n_robots"] == 64)]
+        at = at[at["backend"] == DAQPPresentRows.name]
+        s = slopes[(slopes["family"] == family) & (slopes["backend"] == DAQPPresentRows.name)]
+        h["prototype"] = {
+            "backend": DAQPPresentRows.name,
+            "step_us": float(at["step_us_median"].iloc[0]) if len(at) else None,
+            "slope": float(s["slope"].iloc[0]) if len(s) else None,
+        }
+        headline.append(h)
+    return {
+        "steps": steps,
+        "warmup": scaling.WARMUP,
+        "table": table.replace({np.nan: None}).to_dict(orient="records"),
+        "slopes": slopes.replace({np.nan: None}).to_dict(orient="records"),
+        "winners": win.to_dict(orient="records"),
+        "winners_exact": win_exact.to_dict(orient="records"),
+        "headline": headline,
+    }
+
+
+def clean(o):
+    """o with numpy scalars and arrays as Python values and non-finite floats as None (JSON)."""
+    if isinstance(o, dict):
+        return {str(k): clean(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [clean(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return clean(o.tolist())
+    if isinstance(o, np.generic):
+        o = o.item()
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m bench.speed", description=__doc__.split("\n")[0])
+    p.add_argument("--out", default="results", help="results folder (default results/)")
+    p.add_argument("--targets", default="1,2,3,4", help="which targets to run (default all)")
+    p.add_argument("--rounds", type=int, default=3, help="rounds of target 1 (default 3)")
+    p.add_argument("--steps", type=int, default=scaling.STEPS, help="steps per scaling run")
+    p.add_argument("--cap", type=float, default=20.0, help="skip a scaling run predicted longer")
+    p.add_argument(
+        "--total",
+        type=float,
+        default=225.0,
+        help="seconds the whole command aims at; the scaling study gets what is left (>= 60)",
+    )
+    p.add_argument("--sizes", default=",".join(map(str, scaling.SIZES)), help="scaling N values")
+    p.add_argument(
+        "--from-json", metavar="SPEED_JSON", help="only rewrite speed.md from a speed.json"
+    )
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    if args.from_json:
+        res = json.loads(Path(args.from_json).read_text(encoding="utf-8"))
+        text, _ = report(res)
+        atomic_write(out / "speed.md", text)
+        log(f"wrote {out / 'speed.md'} from {args.from_json}")
+        return 0
+    targets = {t.strip() for t in args.targets.split(",")}
+    res: dict = {"machine": machine(), "targets": TARGETS}
+    phases = {}
+    if "1" in targets:
+        log("target 1: whole step and builder at N = 3 vs the naive path")
+        t0 = time.perf_counter()
+        res["step"] = step_target(args.rounds)
+        phases["step"] = time.perf_counter() - t0
+        log(f"  naive / package = {res['step']['ratio_naive_over_package']:.1f}x")
+    if "2" in targets:
+        log("target 2: wrapper overhead on recorded closed-loop sequences")
+        t0 = time.perf_counter()
+        res["overhead"] = overhead_target()
+        phases["overhead"] = time.perf_counter() - t0
+    if "3" in targets:
+        log("target 3: rnn compiled kernel vs numpy substeps")
+        t0 = time.perf_counter()
+        res["rnn"] = rnn_target()
+        phases["rnn"] = time.perf_counter() - t0
+        log(f"  numpy / compiled per step = {res['rnn']['ratio_step']:.1f}x")
+    if "4" in targets:
+        budget = max(60.0, args.total - (time.perf_counter() - START))
+        log(f"target 4: scaling with N (budget {budget:.0f} s, cap {args.cap:g} s per run)")
+        t0 = time.perf_counter()
+        sizes = tuple(int(s) for s in args.sizes.split(","))
+        res["scaling"] = scaling_target(args.steps, args.cap, budget, out, sizes)
+        phases["scaling"] = time.perf_counter() - t0
+    res["phases_s"] = phases
+    res["elapsed_s"] = time.perf_counter() - START
+    res["machine"]["load_average_end"] = list(os.getloadavg())
+    text, checks = report(res)
+    res["checks"] = checks
+    atomic_write(out / "speed.json", json.dumps(clean(res), indent=2, allow_nan=False) + "\n")
+    atomic_write(out / "speed.md", text)
+    log(
+        f"wrote {out / 'speed.md'}, {out / 'speed.json'}"
+        + (f", {out / 'scaling.csv'}" if "4" in targets else "")
+    )
+    for k, v in checks.items():
+        print(f"  {verdict(v)}  {k}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,434 @@
+"""Measurements of targets 1-3 of the speed benchmarks (run by bench.speed).
+
+1. whole closed-loop step at N = 3 (paper-encounter, daqp) against the naive path of
+   bench.baselines, the step taken apart, the builder alone against the loop builder, and the
+   step against DAQP's own time;
+2. wrapper overhead: each backend's solve wall time against its own reported time, on a recorded
+   closed-loop QP sequence replayed in order (N = 3 and N = 32), and where the time goes;
+3. rnn: the compiled kernel against the numpy substep loop (time, per-step output, trajectory).
+Each returns a dict of plain numbers (speed.json); times are medians [us] unless named otherwise.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import math
+import pstats
+import time
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from scara_qp.backends import make_backend, timed_solve
+from scara_qp.backends.rnn_kernel import HAVE_NUMBA, step_bound, substeps_numpy
+from scara_qp.problem import Builder
+from scara_qp.simulate import simulate
+
+from .baselines import loop_build, naive_run
+from .common import LARGE, RECORDER, SMALL, load, make, per_call_ns, record, replay, replay_specs
+from .prototypes import DAQPPresentRows
+
+TARGETS = {
+    "step_vs_naive": 10.0,  # naive step / package step >=
+    "builder_vs_loop": 10.0,  # loop builder / Builder >=
+    "step_vs_daqp_own": 4.0,  # package step / DAQP's own time <= (stretch)
+    "rnn_compiled_vs_numpy": 20.0,  # numpy step / compiled step >=
+    "rnn_output": 1e-10,  # per-step output difference <=
+    "rnn_trajectory": 1e-6,  # closed-loop trajectory difference <=
+    "n64_step_ms": 2.0,  # fastest backend's step at N = 64 <
+    "slope": 1.3,  # its log-log slope of step time against N, 16..128 <
+}
+USABLE = ("solved", "inaccurate", "tracking")
+START = time.perf_counter()
+
+
+def log(msg: str) -> None:
+    print(f"[{time.perf_counter() - START:6.1f} s] {msg}", flush=True)
+
+
+def med_us(ns) -> float:
+    return float(np.median(np.asarray(ns, float))) / 1e3
+
+
+def p95_us(ns) -> float:
+    return float(np.percentile(np.asarray(ns, float), 95)) / 1e3
+
+
+# ---- target 1: whole step and builder at N = 3 -------------------------------------------
+
+
+def step_target(rounds: int, warmup: int = 100) -> dict:
+    sc = load(*SMALL)
+    sc_off = load(SMALL[0], (*SMALL[1], "safety.cull=false"))
+    simulate(sc, make_backend("daqp"), steps=200)  # compile caches, imports
+    naive_run(sc, steps=200)
+    keys = ("package", "package_cull_off", "naive")
+    step = {k: [] for k in keys}
+    wall = {k: [] for k in keys}
+    build, solve, rest, own = [], [], [], []
+    for r in range(rounds):
+        for key, scen in (("package", sc), ("package_cull_off", sc_off)):
+            t0 = time.perf_counter()
+            tr = simulate(scen, make_backend("daqp"))
+            wall[key].append((time.perf_counter() - t0) / tr.n_steps * 1e6)
+            step[key].append(tr.step_ns[warmup:])
+            if key == "package":
+                ref = tr
+                s = slice(warmup, None)
+                build.append(tr.build_ns[s])
+                solve.append(tr.solve_ns[s])
+                rest.append(tr.step_ns[s] - tr.build_ns[s] - tr.solve_ns[s])
+                own.append(tr.solver_time[s])
+        t0 = time.perf_counter()
+        nv = naive_run(sc)
+        wall["naive"].append((time.perf_counter() - t0) / sc.n_steps * 1e6)
+        step["naive"].append(nv.step_ns[warmup:])
+        log(
+            f"  round {r + 1}/{rounds}: package {med_us(step['package'][-1]):.1f} us, "
+            f"cull off {med_us(step['package_cull_off'][-1]):.1f} us, "
+            f"naive {med_us(step['naive'][-1]):.1f} us per step (medians)"
+        )
+    pooled = {k: np.concatenate(v) for k, v in step.items()}
+    own_all = np.concatenate(own)
+    out: dict = {
+        "scenario": f"{SMALL[0]} ({', '.join(SMALL[1])}), {sc.n_steps} steps, warm-up {warmup}",
+        "rounds": rounds,
+        "step_us": {k: {"median": med_us(v), "p95": p95_us(v)} for k, v in pooled.items()},
+        "step_us_round_medians": {k: [med_us(x) for x in v] for k, v in step.items()},
+        "simulate_wall_us_per_step": {k: float(np.median(v)) for k, v in wall.items()},
+        "package_breakdown_us": {
+            "build": med_us(np.concatenate(build)),
+            "solve_wall": med_us(np.concatenate(solve)),
+            "daqp_own": float(np.nanmedian(own_all) * 1e6),
+            "apply_euler_log_distances": med_us(np.concatenate(rest)),
+        },
+        "rows_mean": float(ref.rows.mean()),
+        "rows_cull_off": int(Builder(sc_off).n_candidates),
+        "trajectory_max_abs_diff_q": float(np.abs(nv.q - ref.q).max()),
+        "trajectory_max_abs_diff_dq": float(np.abs(nv.dq - ref.dq).max()),
+    }
+    med = {k: v["median"] for k, v in out["step_us"].items()}
+    out["ratio_naive_over_package"] = med["naive"] / med["package"]
+    out["ratio_naive_over_package_cull_off"] = med["naive"] / med["package_cull_off"]
+    out["ratio_naive_over_package_round_min"] = min(
+        n / p
+        for n, p in zip(
+            out["step_us_round_medians"]["naive"],
+            out["step_us_round_medians"]["package"],
+            strict=True,
+        )
+    )
+    out["anatomy_us"] = step_anatomy(ref)
+    out["builder"] = builder_target(ref, rounds)
+    out["stretch"] = stretch_target(ref, med["package"], out["package_breakdown_us"]["daqp_own"])
+    return out
+
+
+def _piece(out: dict, name: str, fn, args_list: list, repeat: int = 2) -> None:
+    """out[name] = median [us] of fn(*args) over args_list (None, and the error, if it fails:
+    the package internals it reaches into have moved)."""
+    try:
+        per_call_ns(fn, args_list[:20])
+        out[name] = med_us(per_call_ns(fn, args_list, repeat=repeat))
+    except Exception as error:
+        out[name] = None
+        out[f"{name}_error"] = repr(error)
+
+
+def daqp_pieces(qps: list, dt: float) -> dict:
+    """The package's DAQP backend taken apart on a QP sequence (after a warm pass along it):
+    the whole timed solve, the scatter into its candidate-sized buffers, Model.update (DAQP's
+    LDP transform of every candidate row, which DAQP's own timer leaves out) and Model.solve."""
+    out: dict = {}
+    be = make_backend("daqp")
+    be.start(dt)
+    for qp in qps:
+        be.solve(qp)
+    solves = [(qp,) for qp in qps]
+    _piece(out, "daqp solve (timed_solve)", partial(timed_solve, be), solves, repeat=1)
+    try:
+        upd = partial(be._model.update, H=be._H, A=be._A, bupper=be._bu, blower=be._bl)
+        _piece(out, "  DAQP._fill (scatter into buffers)", be._fill, solves, repeat=1)
+        _piece(out, "  daqp Model.update", lambda qp: upd(f=qp.f), solves, repeat=1)
+        _piece(out, "  daqp Model.solve", be._model.solve, [()] * len(solves), repeat=1)
+    except AttributeError as error:
+        out["internals_error"] = repr(error)
+    return out
+
+
+def step_anatomy(ref, every: int = 5) -> dict:
+    """Median cost [us] of each piece of the package's N = 3 step on the recorded states. Uses
+    package internals (private names): a piece whose internals changed is reported as None."""
+    import dataclasses
+
+    from scara_qp import problem
+    from scara_qp.clearance import metric_pairs, min_distances
+
+    sc = ref.scenario
+    b = Builder(sc)
+    ks = range(100, ref.n_steps, every)
+    states = [(ref.q[k], ref.t[k]) for k in ks]
+    qps = [b.assemble(q, t) for q, t in states]
+    pairs = metric_pairs(sc.arms)
+    out: dict = {}
+
+    piece = partial(_piece, out)
+
+    piece("Builder.assemble", b.assemble, states)
+
+    def kernel(q, t):
+        problem._assemble(
+            b._code,
+            b._table,
+            b.pairs,
+            b._feat,
+            np.ascontiguousarray(q, float),
+            float(t),
+            sc.feedback_gain,
+            sc.regularization,
+            b.clearance,
+            sc.gain,
+            sc.cull,
+        )
+
+    piece("  _assemble kernel call", kernel, states)
+    fields = [{f.name: getattr(qp, f.name) for f in dataclasses.fields(qp)} for qp, _ in qps]
+    piece("  QP(...) construction", lambda kw: problem.QP(**kw), [(f,) for f in fields])
+    solves = [(qp,) for qp, _ in qps]
+    out |= daqp_pieces([qp for (qp,) in solves], sc.dt)
+    be = make_backend("daqp")
+    be.start(sc.dt)
+    sols = [be.solve(qp) for (qp,) in solves]
+    from scara_qp import simulate as sim
+
+    piece(
+        "apply (clip, checks)",
+        lambda s, qp: sim._apply(s, qp, be),
+        list(zip(sols, [a for (a,) in solves], strict=True)),
+    )
+    piece(
+        "min_distances",
+        lambda pose: min_distances(pose, pairs, sc.link_radius),
+        [(pose,) for _, pose in qps],
+    )
+    piece(
+        "Euler q + dt x",
+        lambda q, x: q + sc.dt * x.reshape(-1, 2),
+        [(q, s.x) for (q, _), s in zip(states, sols, strict=True)],
+    )
+    return out
+
+
+def builder_target(ref, rounds: int) -> dict:
+    """Builder.assemble against loop_build on the states of the recorded closed loop."""
+    out = {}
+    cases = [("N=3", SMALL, ref.q, ref.t, 5, 5)]
+    large = record(*LARGE)
+    cases.append(("N=32", LARGE, large.trace.q, large.trace.t, 1, 40))
+    for label, (name, ov), qs, ts, every, loop_every in cases:
+        sc, sc_off = load(name, ov), load(name, (*ov, "safety.cull=false"))
+        first = 100 if label == "N=3" else 0  # N = 3: after the simulate warm-up
+        states = [(qs[k], ts[k]) for k in range(first, len(ts), every)]
+        loop_states = states[::loop_every]
+        b, b_off = Builder(sc), Builder(sc_off)
+        for fn in (b.assemble, b_off.assemble):
+            per_call_ns(fn, states[:20])  # compile and warm
+        loop = partial(loop_build, sc)
+        times = {"builder": [], "builder_cull_off": [], "loop": []}
+        for _ in range(rounds):
+            times["builder"].append(per_call_ns(b.assemble, states))
+            times["builder_cull_off"].append(per_call_ns(b_off.assemble, states))
+            times["loop"].append(per_call_ns(loop, loop_states))
+        pooled = {k: np.concatenate(v) for k, v in times.items()}
+        res = {k: {"median": med_us(v), "p95": p95_us(v)} for k, v in pooled.items()}
+        res |= {
+            "states": len(states),
+            "loop_states": len(loop_states),
+            "rows_cull_off": int(b_off.n_candidates),
+            "ratio_loop_over_builder": res["loop"]["median"] / res["builder"]["median"],
+            "ratio_loop_over_builder_cull_off": res["loop"]["median"]
+            / res["builder_cull_off"]["median"],
+        }
+        out[label] = res
+        log(
+            f"  builder {label}: Builder {res['builder']['median']:.1f} us (cull off "
+            f"{res['builder_cull_off']['median']:.1f} us), loop {res['loop']['median']:.1f} us"
+        )
+    return out
+
+
+def stretch_target(ref, step_us: float, own_us: float) -> dict:
+    """The step against DAQP's own time: on the package's (culled) QPs, and on the full 24-row
+    QP solved cold by daqp.solve on the same states."""
+    import daqp
+
+    sc = ref.scenario
+    own_full = []
+    for k in range(100, ref.n_steps, 10):
+        qp = loop_build(sc, ref.q[k], ref.t[k])
+        bu = np.concatenate([qp.ub, qp.h])
+        bl = np.concatenate([qp.lb, np.full(qp.h.size, -1e30)])
+        *_, info = daqp.solve(qp.H, qp.f, qp.G, bu, bl)
+        own_full.append((info["solve_time"] + info["setup_time"]) * 1e6)
+    full = float(np.median(own_full))
+    return {
+        "daqp_own_us_culled": own_us,
+        "daqp_own_us_full_cold": full,
+        "ratio_step_over_own_culled": step_us / own_us,
+        "ratio_step_over_own_full_cold": step_us / full,
+    }
+
+
+# ---- target 2: wrapper overhead ----------------------------------------------------------
+
+
+def where_time_goes(spec: str, qps, dt: float, skip: int, count: int, top: int = 6) -> list:
+    """cProfile of count solves after `skip` unprofiled ones: the top entries by own time."""
+    backend = make(spec)
+    backend.start(dt)
+    for qp in qps[:skip]:
+        timed_solve(backend, qp)
+    prof = cProfile.Profile()
+    prof.enable()
+    for qp in qps[skip : skip + count]:
+        timed_solve(backend, qp)
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+    total = sum(v[2] for v in stats.values()) or 1.0
+    entries = []
+    for (path, line, func), (_, calls, tt, _, _) in stats.items():
+        if "disable" in func and "Profiler" in func:
+            continue
+        where = func if path == "~" else f"{func} ({Path(path).name}:{line})"
+        entries.append((tt, where, calls))
+    entries.sort(reverse=True)
+    return [
+        {"where": w, "share": tt / total, "us_per_solve": tt / count * 1e6, "calls": c}
+        for tt, w, c in entries[:top]
+    ]
+
+
+def overhead_target() -> dict:
+    out = {}
+    for label, (name, ov), warmup, prof in (("N=3", SMALL, 100, 1000), ("N=32", LARGE, 20, 60)):
+        rec = record(name, ov)
+        dt = rec.scenario.dt
+        log(
+            f"  {label}: recorded {len(rec.qps)} QPs of {name} with {RECORDER}, "
+            f"{rec.trace.rows.mean():.0f} rows and {rec.trace.active.mean():.1f} active on average"
+        )
+        rows = []
+        for spec in [*replay_specs(), DAQPPresentRows.name]:
+            proto = spec == DAQPPresentRows.name
+            try:
+                rp = replay(spec, rec.qps, dt)
+            except Exception as error:  # a broken backend is a row, not a crash
+                rows.append({"backend": spec, "error": repr(error)})
+                continue
+            wall, own = rp.wall_ns[warmup:] / 1e3, rp.own_s[warmup:] * 1e6
+            has_own = bool(np.isfinite(own).any())
+            row = {
+                "backend": spec,
+                "prototype": proto,
+                "wall_us_median": float(np.median(wall)),
+                "wall_us_p95": float(np.percentile(wall, 95)),
+                "own_us_median": float(np.nanmedian(own)) if has_own else None,
+                "overhead_us_median": float(np.nanmedian(wall - own)) if has_own else None,
+                "ratio_wall_over_own": float(np.median(wall) / np.nanmedian(own))
+                if has_own
+                else None,
+                "own_exceeds_wall_steps": float(np.mean(own > wall)) if has_own else None,
+                "usable_fraction": float(np.isin(rp.status[warmup:], USABLE).mean()),
+                "x_max_abs_diff_vs_recorder": float(np.abs(rp.x - rec.trace.dq).max()),
+            }
+            if spec == "daqp":
+                row["pieces_us"] = daqp_pieces(rec.qps[warmup : warmup + 200], dt)
+            if has_own and row["ratio_wall_over_own"] > 2:
+                row["where"] = where_time_goes(spec, rec.qps, dt, 5, prof)
+            rows.append(row)
+            own_text = (
+                f"own {row['own_us_median']:9.1f} us  ratio {row['ratio_wall_over_own']:6.2f}"
+                if has_own
+                else "own (none reported)"
+            )
+            log(f"    {spec:20s} wall {row['wall_us_median']:9.1f} us  {own_text}")
+        out[label] = {
+            "scenario": f"{name} ({', '.join(ov)})",
+            "qps": len(rec.qps),
+            "warmup": warmup,
+            "rows_mean": float(rec.trace.rows.mean()),
+            "candidates": int(rec.qps[0].n_candidates),
+            "active_mean": float(rec.trace.active.mean()),
+            "backends": rows,
+        }
+    return out
+
+
+# ---- target 3: rnn compiled against numpy ------------------------------------------------
+
+
+def rnn_target(warmup: int = 100, every: int = 5) -> dict:
+    from scara_qp.backends.rnn_kernel import substeps_compiled
+
+    sc = load("paper-encounter", ("duration=2",))
+    simulate(sc, make_backend("rnn"), steps=50)  # compile
+    t0 = time.perf_counter()
+    tc = simulate(sc, make_backend("rnn"), keep_qps=True)
+    wall_c = time.perf_counter() - t0
+    log(f"  compiled closed loop: {sc.n_steps} steps in {wall_c:.1f} s")
+    t0 = time.perf_counter()
+    tn = simulate(sc, make_backend("rnn:compiled=false"))
+    wall_n = time.perf_counter() - t0
+    log(f"  numpy closed loop: {sc.n_steps} steps in {wall_n:.1f} s")
+    k0 = make_backend("rnn").settings["k0"]
+    span = k0 * sc.dt
+    x = np.zeros(2 * sc.n_robots)
+    lam_all = np.zeros(tc.qps[0].n_candidates)
+    out_diff, replay_diff, t_comp, t_np, nsubs = [], [], [], [], []
+    clock = time.perf_counter_ns
+    for k, qp in enumerate(tc.qps):
+        lam = lam_all[qp.row_id]
+        a_max = min(1.0, 1.0 / max(step_bound(qp.H_blocks, qp.columns, qp.values, qp.n), 1e-300))
+        nsub = math.ceil(span / a_max)
+        args = (qp.H_blocks, qp.f)
+        cols, vals = np.ascontiguousarray(qp.columns), np.ascontiguousarray(qp.values)
+        xc, lc = x.copy(), lam.copy()
+        s = clock()
+        substeps_compiled(*args, cols, vals, qp.h, qp.lb, qp.ub, xc, lc, span / nsub, nsub, 0.0, 1)
+        t_comp.append(clock() - s)
+        if k % every == 0:
+            xn, ln = x.copy(), lam.copy()
+            G = qp.G
+            s = clock()
+            substeps_numpy(*args, G, qp.h, qp.lb, qp.ub, xn, ln, span / nsub, nsub, 0.0, 1)
+            t_np.append(clock() - s)
+            out_diff.append(max(np.abs(xc - xn).max(), np.abs(lc - ln).max(initial=0.0)))
+        replay_diff.append(np.abs(np.clip(xc, qp.lb, qp.ub) - tc.dq[k]).max())
+        nsubs.append(nsub)
+        x = xc
+        lam_all = np.zeros_like(lam_all)
+        lam_all[qp.row_id] = lc
+    s = slice(warmup, None)
+    res = {
+        "scenario": f"paper-encounter (duration=2), {sc.n_steps} steps, k0 = {k0:g}",
+        "have_numba": HAVE_NUMBA,
+        "substeps_median": float(np.median(nsubs)),
+        "rows_mean": float(tc.rows.mean()),
+        "step_us": {"compiled": med_us(tc.step_ns[s]), "numpy": med_us(tn.step_ns[s])},
+        "solve_us": {"compiled": med_us(tc.solve_ns[s]), "numpy": med_us(tn.solve_ns[s])},
+        "kernel_us": {
+            "compiled": med_us(t_comp[warmup:]),
+            "numpy": med_us(t_np[warmup // every :]),
+        },
+        "closed_loop_wall_s": {"compiled": wall_c, "numpy": wall_n},
+        "per_step_output_max_abs_diff": float(max(out_diff)),
+        "per_step_steps_compared": len(out_diff),
+        "reconstruction_vs_backend_max_abs_diff": float(max(replay_diff)),
+        "trajectory_max_abs_diff_q": float(np.abs(tc.q - tn.q).max()),
+        "trajectory_max_abs_diff_dq": float(np.abs(tc.dq - tn.dq).max()),
+    }
+    res["ratio_step"] = res["step_us"]["numpy"] / res["step_us"]["compiled"]
+    res["ratio_solve"] = res["solve_us"]["numpy"] / res["solve_us"]["compiled"]
+    res["ratio_kernel"] = res["kernel_us"]["numpy"] / res["kernel_us"]["compiled"]
+    return res

@@ -1,0 +1,62 @@
+"""Fixed sparsity patterns shared by the workspace backends: the candidate rows' G and the
+blocks of H, with the index maps that let a step update values in place."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..problem import QP
+
+_TRIU = (np.array([0, 0, 1]), np.array([0, 1, 1]))
+
+
+def triu_blocks(H_blocks: np.ndarray) -> sp.csc_matrix:
+    """The upper triangle of blockdiag(H_blocks) (N, 2, 2) as CSC, 3 nonzeros per robot in the
+    order of `triu_values` (column 2k: row 2k; column 2k + 1: rows 2k, 2k + 1)."""
+    N = H_blocks.shape[0]
+    indices = (2 * np.arange(N)[:, None] + _TRIU[0]).reshape(-1)
+    indptr = np.append((3 * np.arange(N)[:, None] + [0, 1]).reshape(-1), 3 * N)
+    return sp.csc_matrix((triu_values(H_blocks), indices, indptr), shape=(2 * N, 2 * N))
+
+
+def triu_values(H_blocks: np.ndarray) -> np.ndarray:
+    """(3N,) the data of `triu_blocks`: H00, H01, H11 of each robot."""
+    return H_blocks[:, _TRIU[0], _TRIU[1]].reshape(-1)
+
+
+def candidate_matrix(
+    candidates: np.ndarray, n: int, below: sp.spmatrix
+) -> tuple[sp.csc_matrix, np.ndarray]:
+    """CSC of [G over the candidate rows (R, 2) with zero values; below], and slots (R, 4): the
+    position in its data of each row's 4 entries, in the order of QP.columns / QP.values.
+    Explicit zeros are kept, so the pattern is the same whatever the values."""
+    R = candidates.shape[0]
+    cols = (2 * candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]).reshape(-1)
+    below = below.tocoo()
+    rows = np.concatenate([np.repeat(np.arange(R), 4), R + below.row])
+    cols = np.concatenate([cols, below.col])
+    order = np.lexsort((rows, cols))
+    data = np.concatenate([np.zeros(4 * R), below.data])[order]
+    indptr = np.searchsorted(cols[order], np.arange(n + 1))
+    A = sp.csc_matrix((data, rows[order], indptr), shape=(R + below.shape[0], n))
+    slots = np.empty_like(order)
+    slots[order] = np.arange(order.size)
+    return A, slots[: 4 * R].reshape(R, 4)
+
+
+def same_pattern(candidates: np.ndarray | None, qp: QP) -> bool:
+    """Whether a workspace built for `candidates` fits qp's rows (the builder passes the same
+    array every step, so the identity test is the usual answer). n is checked apart."""
+    if candidates is None:
+        return False
+    return candidates is qp.candidates or np.array_equal(candidates, qp.candidates)
+
+
+def block_slots(N: int) -> np.ndarray:
+    """(4N,) flat C-order indices into an (2N, 2N) array of the entries of blockdiag(H_blocks),
+    in the order of H_blocks.reshape(-1)."""
+    two = np.arange(2)
+    rows = 2 * np.arange(N)[:, None, None] + two[None, :, None]
+    cols = 2 * np.arange(N)[:, None, None] + two[None, None, :]
+    return (rows * 2 * N + cols).reshape(-1)

@@ -136,6 +136,10 @@ def report(res: dict) -> tuple[str, dict]:
                 f"### {label}: {o['scenario']}, {o['qps']} QPs, {o['rows_mean']:.1f} rows "
                 f"(of {o['candidates']} candidates), {o['active_mean']:.1f} active on average",
                 "",
+                f"The set of present rows changes on {100 * o['row_set_changed_fraction']:.1f}% "
+                f"of the steps; the whole sequence uses {o['rows_union']} distinct rows of the "
+                f"{o['candidates']} candidates the fixed-pattern workspaces hold.",
+                "",
                 "| backend | wall [us] | wall p95 [us] | own [us] | overhead [us] | ratio | "
                 "usable | max abs x diff vs recorder |",
                 "|---|---|---|---|---|---|---|---|",
@@ -175,7 +179,9 @@ def report(res: dict) -> tuple[str, dict]:
                     lines.append(
                         f"- {r['backend']}: its reported own time exceeds the wall time of the "
                         f"whole call on {100 * r['own_exceeds_wall_steps']:.0f}% of the steps: "
-                        "the reported time is not a part of the call (see the report)."
+                        "the reported time is not a part of the call. (Clarabel 0.11.1: after "
+                        "update(), solve_time still counts the setup phase of the solver's "
+                        "construction; its print_timers shows setup + solve adding up to it.)"
                     )
             lines.append("")
     if "rnn" in res:

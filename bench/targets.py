@@ -309,6 +309,17 @@ def where_time_goes(spec: str, qps, dt: float, skip: int, count: int, top: int =
     ]
 
 
+def row_set_stats(qps) -> dict:
+    """How stable the set of present rows is along a sequence: the fraction of steps whose row
+    set differs from the previous step's, and how many distinct rows the whole run uses."""
+    ids = [frozenset(qp.row_id.tolist()) for qp in qps]
+    changed = [a != b for a, b in zip(ids[:-1], ids[1:], strict=True)]
+    return {
+        "row_set_changed_fraction": float(np.mean(changed)) if changed else 0.0,
+        "rows_union": len(frozenset().union(*ids)),
+    }
+
+
 def overhead_target() -> dict:
     out = {}
     for label, (name, ov), warmup, prof in (("N=3", SMALL, 100, 1000), ("N=32", LARGE, 20, 60)):
@@ -360,6 +371,7 @@ def overhead_target() -> dict:
             "rows_mean": float(rec.trace.rows.mean()),
             "candidates": int(rec.qps[0].n_candidates),
             "active_mean": float(rec.trace.active.mean()),
+            **row_set_stats(rec.qps),
             "backends": rows,
         }
     return out

@@ -45,38 +45,43 @@ def metric_pairs(arms: Arms) -> np.ndarray:
 
 
 @njit
+def _point_distance(P, i, a, j, b):
+    return np.hypot(P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1])
+
+
+@njit
+def _link_distance(P, i, a, j, b):
+    """Distance between link a of robot i (segment P[i, a] - P[i, a + 1]) and link b of j."""
+    s, t = closest_params(
+        P[i, a, 0], P[i, a, 1], P[i, a + 1, 0], P[i, a + 1, 1],
+        P[j, b, 0], P[j, b, 1], P[j, b + 1, 0], P[j, b + 1, 1],
+    )  # fmt: skip
+    dx = (1 - s) * P[i, a, 0] + s * P[i, a + 1, 0] - (1 - t) * P[j, b, 0] - t * P[j, b + 1, 0]
+    dy = (1 - s) * P[i, a, 1] + s * P[i, a + 1, 1] - (1 - t) * P[j, b, 1] - t * P[j, b + 1, 1]
+    return np.hypot(dx, dy)
+
+
+@njit
 def _pair_distances(P, pairs, points, links):
     """Fill points (M, 9) and links (M, 4) [m] for the robot pairs (M, 2) at critical points P."""
     for p in range(pairs.shape[0]):
         i, j = pairs[p, 0], pairs[p, 1]
         for k in range(9):
-            a, b = k // 3, k % 3
-            points[p, k] = np.hypot(P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1])
+            points[p, k] = _point_distance(P, i, k // 3, j, k % 3)
         for k in range(4):
-            a, b = k // 2, k % 2
-            s, t = closest_params(
-                P[i, a, 0],
-                P[i, a, 1],
-                P[i, a + 1, 0],
-                P[i, a + 1, 1],
-                P[j, b, 0],
-                P[j, b, 1],
-                P[j, b + 1, 0],
-                P[j, b + 1, 1],
-            )
-            dx = (
-                (1 - s) * P[i, a, 0]
-                + s * P[i, a + 1, 0]
-                - (1 - t) * P[j, b, 0]
-                - t * P[j, b + 1, 0]
-            )
-            dy = (
-                (1 - s) * P[i, a, 1]
-                + s * P[i, a + 1, 1]
-                - (1 - t) * P[j, b, 1]
-                - t * P[j, b + 1, 1]
-            )
-            links[p, k] = np.hypot(dx, dy)
+            links[p, k] = _link_distance(P, i, k // 2, j, k % 2)
+
+
+@njit
+def _min_distances(P, pairs):
+    dp, dl = np.inf, np.inf
+    for p in range(pairs.shape[0]):
+        i, j = pairs[p, 0], pairs[p, 1]
+        for k in range(9):
+            dp = min(dp, _point_distance(P, i, k // 3, j, k % 3))
+        for k in range(4):
+            dl = min(dl, _link_distance(P, i, k // 2, j, k % 2))
+    return dp, dl
 
 
 def pair_distances(pose: Pose, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -90,10 +95,8 @@ def pair_distances(pose: Pose, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def min_distances(pose: Pose, pairs: np.ndarray, link_radius: float) -> tuple[float, float]:
     """The paper's d_min (minimum critical-point distance between robots) and the minimum link
     clearance (segment distance minus 2 link_radius) [m]; inf for fewer than two robots."""
-    if not len(pairs):
-        return np.inf, np.inf
-    points, links = pair_distances(pose, pairs)
-    return float(points.min()), float(links.min()) - 2.0 * link_radius
+    dp, dl = _min_distances(pose.points, pairs)
+    return dp, dl - 2.0 * link_radius
 
 
 def guarded_distance(scenario: Scenario, q: np.ndarray) -> tuple[float, int, int]:

@@ -78,17 +78,15 @@ class QP:
     @cached_property
     def H(self) -> np.ndarray:
         """Dense H (n, n)."""
-        n = self.n
-        H = np.zeros((n // 2, 2, n // 2, 2))
-        k = np.arange(n // 2)
-        H[k, :, k, :] = self.H_blocks
-        return H.reshape(n, n)
+        H = np.zeros((self.n, self.n))
+        _scatter_blocks(self.H_blocks, H)
+        return H
 
     @cached_property
     def G(self) -> np.ndarray:
         """Dense G (m, n)."""
         G = np.zeros((self.m, self.n))
-        np.put_along_axis(G, self.columns, self.values, axis=1)
+        _scatter_rows(self.columns, self.values, G)
         return G
 
     @cached_property
@@ -206,35 +204,26 @@ class Builder:
         return self.assemble(q, t)[0]
 
 
-# Columns of Builder._table, one row per robot: the constants the kernel needs, in one array
-# (each array argument of a compiled call costs dispatch time).
-BASE, LINKS, CENTER, RADIUS, OMEGA, PHASE, SWEEP, PERIOD, QMAX = (
-    slice(0, 2),
-    slice(2, 4),
-    slice(4, 6),
-    6,
-    7,
-    8,
-    slice(9, 11),
-    11,
-    slice(12, 14),
-)
+# Builder._table has one row per robot, the constants the kernel needs in one array (each array
+# argument of a compiled call costs dispatch time): columns base 0:2, links 2:4, center 4:6,
+# radius 6, omega 7, phase 8, sweep 9:11, line period 11, qdot_max 12:14. (Literal slices in
+# the kernel: numba reloads slice objects held in globals on every call.)
 
 
 @njit
 def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
     n = table.shape[0]
     P, J = np.empty((n, 3, 2)), np.zeros((n, 3, 2, 2))
-    _forward(table[:, BASE], table[:, LINKS], q, P, J)
+    _forward(table[:, 0:2], table[:, 2:4], q, P, J)
     r_d, rdot_d, ts = np.empty((1, n, 2)), np.empty((1, n, 2)), np.empty((1, n))
     ts[:] = t
     _evaluate(
-        table[:, CENTER],
-        table[:, RADIUS],
-        table[:, OMEGA],
-        table[:, PHASE],
-        table[:, SWEEP],
-        table[:, PERIOD],
+        table[:, 4:6],
+        table[:, 6],
+        table[:, 7],
+        table[:, 8],
+        table[:, 9:11],
+        table[:, 11],
         ts,
         r_d,
         rdot_d,
@@ -244,8 +233,23 @@ def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
     R = pairs.shape[0] * (feat.shape[0] if code != 1 else 1)
     vals, cols, h = np.empty((R, 4)), np.empty((R, 4), dtype=np.int64), np.empty(R)
     meta = np.empty((5, R), dtype=np.int64)  # robot_i, robot_j, feature_i, feature_j, row_id
-    m = _rows(code, P, J, pairs, feat, D, k1, table[:, QMAX], cull, vals, cols, h, meta)
+    m = _rows(code, P, J, pairs, feat, D, k1, table[:, 12:14], cull, vals, cols, h, meta)
     return P, J, H, f, vals, cols, h, meta, m
+
+
+@njit
+def _scatter_blocks(Hb, H):
+    for i in range(Hb.shape[0]):
+        for a in range(2):
+            for b in range(2):
+                H[2 * i + a, 2 * i + b] = Hb[i, a, b]
+
+
+@njit
+def _scatter_rows(cols, vals, G):
+    for r in range(cols.shape[0]):
+        for c in range(4):
+            G[r, cols[r, c]] = vals[r, c]
 
 
 @njit

@@ -11,7 +11,8 @@ from .backends import Backend, Status, timed_solve
 from .backends.reference import reference_solve
 from .clearance import metric_pairs, min_distances
 from .fallback import relaxed_solve
-from .kkt import constraint_violation, residuals
+from .jit import njit
+from .kkt import residuals, violation_and_active
 from .problem import QP, Builder
 from .scenario import Scenario
 
@@ -116,10 +117,8 @@ def simulate(
         rec["solver_time"][k] = np.nan if sol.solver_time is None else sol.solver_time
         rec["status"][k], rec["fallback"][k] = sol.status.value, fb
         rec["iterations"][k], rec["rows"][k] = sol.iterations, qp.m
-        rec["max_violation"][k] = constraint_violation(qp, x)
+        rec["max_violation"][k], rec["active"][k] = violation_and_active(qp, x, ACTIVE_TOL)
         if qp.m:
-            slack = (qp.values * x[qp.columns]).sum(axis=1) - qp.h
-            rec["active"][k] = int((slack >= -ACTIVE_TOL).sum())
             rec["max_multiplier"][k] = np.max(sol.z) if duals and sol.z.size == qp.m else np.nan
         res = residuals(qp, sol.x, sol.z, sol.z_box) if _shaped(sol, qp) else None
         if res is not None:
@@ -161,6 +160,16 @@ _SCALAR_FIELDS = (
 )
 
 
+@njit
+def _clip_finite(x, lb, ub, out):
+    """out = x clipped to [lb, ub]; False (out unusable) if x has a NaN or an infinity."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+        out[i] = min(max(x[i], lb[i]), ub[i])
+    return True
+
+
 def _shaped(sol, qp: QP) -> bool:
     return sol.x.shape == (qp.n,) and sol.z.shape == (qp.m,) and sol.z_box.shape == (qp.n,)
 
@@ -169,8 +178,10 @@ def _apply(sol, qp: QP, backend: Backend) -> tuple[np.ndarray, int]:
     """The command to execute and its FALLBACKS index: the backend's x if usable (clipped to the
     box), else the relaxed QP's, else zero. A failed backend's kept state is reset."""
     x = sol.x
-    if sol.status in USABLE and x.shape == (qp.n,) and np.isfinite(x).all():
-        return np.clip(x, qp.lb, qp.ub), 0
+    if sol.status in USABLE and x.shape == (qp.n,):
+        clipped = np.empty(qp.n)
+        if _clip_finite(np.asarray(x, dtype=float), qp.lb, qp.ub, clipped):
+            return clipped, 0
     backend.reset()
     relaxed = relaxed_solve(qp)
     if relaxed is not None:

@@ -144,7 +144,7 @@ def check_trace(tr: Trace, sc: scenario.Scenario, backend: str, exact: bool) -> 
 
 
 @settings(
-    max_examples=10,
+    max_examples=15,
     deadline=None,
     derandomize=True,
     database=None,

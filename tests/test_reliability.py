@@ -820,66 +820,51 @@ def test_nan_multipliers_are_not_a_success() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# Status maps: every status the solver package defines is mapped, the main ones correctly.
-# tests/test_backends_dense.py covers daqp's flags, piqp's members and quadprog's messages;
-# here: osqp, clarabel and proxqp (and the main mappings of daqp and piqp it does not check).
+# Status maps. Already covered elsewhere, not repeated here: every solver status is a key
+# (test_backends_sparse.py: osqp, clarabel, proxqp; test_backends_dense.py: daqp, piqp,
+# quadprog), solved -> SOLVED, and real iteration limits. Missing there, covered here: the
+# infeasible and iteration-limit entries of each map, Clarabel's lookup key, and a real
+# infeasible QP giving INFEASIBLE (not just "INFEASIBLE or FAILED") for osqp/clarabel/proxqp.
 # ---------------------------------------------------------------------------------------------
 
+MAIN_STATUSES = {
+    "osqp": {"OSQP_SOLVED": Status.SOLVED, "OSQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+             "OSQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
+             "OSQP_MAX_ITER_REACHED": Status.MAX_ITER, "OSQP_SOLVED_INACCURATE": Status.INACCURATE},
+    "clarabel": {"Solved": Status.SOLVED, "PrimalInfeasible": Status.INFEASIBLE,
+                 "DualInfeasible": Status.INFEASIBLE, "MaxIterations": Status.MAX_ITER,
+                 "AlmostSolved": Status.INACCURATE},
+    "proxqp": {"PROXQP_SOLVED": Status.SOLVED, "PROXQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+               "PROXQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
+               "PROXQP_MAX_ITER_REACHED": Status.MAX_ITER},
+    "daqp": {1: Status.SOLVED, -1: Status.INFEASIBLE, -3: Status.INFEASIBLE,
+             -4: Status.MAX_ITER},  # DAQP_EXIT_OPTIMAL, _INFEASIBLE, _UNBOUNDED, _ITERLIMIT
+    "piqp": {"PIQP_SOLVED": Status.SOLVED, "PIQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+             "PIQP_DUAL_INFEASIBLE": Status.INFEASIBLE, "PIQP_MAX_ITER_REACHED": Status.MAX_ITER},
+}
 
-def test_osqp_status_map() -> None:
-    osqp = pytest.importorskip("osqp")
-    from scara_qp.backends import osqp as backend
 
-    assert set(backend.STATUS) == {s.name for s in osqp.SolverStatus}
-    assert all(isinstance(v, Status) for v in backend.STATUS.values())
-    assert backend.STATUS["OSQP_SOLVED"] is Status.SOLVED
-    assert backend.STATUS["OSQP_SOLVED_INACCURATE"] is Status.INACCURATE
-    assert backend.STATUS["OSQP_PRIMAL_INFEASIBLE"] is Status.INFEASIBLE
-    assert backend.STATUS["OSQP_DUAL_INFEASIBLE"] is Status.INFEASIBLE
-    assert backend.STATUS["OSQP_MAX_ITER_REACHED"] is Status.MAX_ITER
+@pytest.mark.parametrize("name", list(MAIN_STATUSES))
+def test_main_statuses_are_mapped(name: str) -> None:
+    import importlib
+
+    module = importlib.import_module(f"scara_qp.backends.{name}")
+    for code, status in MAIN_STATUSES[name].items():
+        assert module.STATUS[code] is status, (name, code)
 
 
-def test_clarabel_status_map() -> None:
+def test_clarabel_statuses_are_looked_up_by_their_str() -> None:
+    """backends/clarabel.py and reference.py look a status up by str(sol.status): for every
+    clarabel.SolverStatus member that string must be the member's name, the map's key."""
     clarabel = pytest.importorskip("clarabel")
     from scara_qp.backends import clarabel as backend
 
-    members = [n for n in dir(clarabel.SolverStatus) if not n.startswith("_")]
+    S = clarabel.SolverStatus
+    members = {k: v for k, v in vars(S).items() if isinstance(v, S)}
     assert len(members) >= 10
-    # the backend looks statuses up by str(status): that must be the member's name
-    assert all(str(getattr(clarabel.SolverStatus, n)) == n for n in members)
-    assert set(backend.STATUS) == set(members)
-    assert all(isinstance(v, Status) for v in backend.STATUS.values())
-    assert backend.STATUS["Solved"] is Status.SOLVED
-    assert backend.STATUS["AlmostSolved"] is Status.INACCURATE
-    assert backend.STATUS["PrimalInfeasible"] is Status.INFEASIBLE
-    assert backend.STATUS["MaxIterations"] is Status.MAX_ITER
-
-
-def test_proxqp_status_map() -> None:
-    proxsuite = pytest.importorskip("proxsuite")
-    from scara_qp.backends import proxqp as backend
-
-    assert set(backend.STATUS) == set(proxsuite.proxqp.QPSolverOutput.__members__)
-    assert all(isinstance(v, Status) for v in backend.STATUS.values())
-    assert backend.STATUS["PROXQP_SOLVED"] is Status.SOLVED
-    assert backend.STATUS["PROXQP_PRIMAL_INFEASIBLE"] is Status.INFEASIBLE
-    assert backend.STATUS["PROXQP_MAX_ITER_REACHED"] is Status.MAX_ITER
-
-
-def test_daqp_and_piqp_main_statuses() -> None:
-    import piqp
-
-    from scara_qp.backends import daqp as daqp_backend
-    from scara_qp.backends import piqp as piqp_backend
-
-    assert daqp_backend.STATUS[-4] is Status.MAX_ITER  # DAQP_EXIT_ITERLIMIT
-    assert daqp_backend.STATUS[-3] is Status.INFEASIBLE  # unbounded: dual infeasible
-    assert piqp_backend.STATUS["PIQP_PRIMAL_INFEASIBLE"] is Status.INFEASIBLE
-    assert piqp_backend.STATUS["PIQP_MAX_ITER_REACHED"] is Status.MAX_ITER
-    assert piqp_backend.STATUS["PIQP_SOLVED"] is Status.SOLVED
-    assert {piqp.Status.PIQP_SOLVED.name, piqp.Status.PIQP_MAX_ITER_REACHED.name} <= set(
-        piqp_backend.STATUS
-    )
+    for name, member in members.items():
+        assert str(member) == name
+        assert backend.STATUS[str(member)] is backend.STATUS[name]
 
 
 def _contact_qps() -> list[QP]:
@@ -902,25 +887,24 @@ def _infeasible(qp: QP) -> QP:
 
 @pytest.mark.parametrize("name", ["osqp", "clarabel", "proxqp"])
 def test_status_map_through_real_solves(name: str) -> None:
-    """The map as the backend applies it to its solver's real answers: solved, infeasible,
-    iteration limit (max_iter = 1)."""
+    """The map as the backend applies it to its solver's real answers: solved, and infeasible
+    reported as INFEASIBLE (these solvers detect it); the same instance recovers afterwards."""
     if name not in BACKENDS:
         pytest.skip(f"{name} not installed")
     qps = _contact_qps()
     backend = make_backend(name)
     assert [backend.solve(qp).status for qp in qps] == [Status.SOLVED] * len(qps)
-    sol = make_backend(name).solve(_infeasible(qps[0]))
-    assert sol.status is Status.INFEASIBLE and not sol.ok
-    limited = make_backend(f"{name}:max_iter=1")
-    assert {limited.solve(qp).status for qp in qps} == {Status.MAX_ITER}
-    # and after those the same instance solves a good QP again
-    assert backend.solve(_infeasible(qps[1])).status is Status.INFEASIBLE
-    assert backend.solve(qps[2]).status is Status.SOLVED
+    for qp in qps[:3]:
+        sol = backend.solve(_infeasible(qp))
+        assert sol.status is Status.INFEASIBLE and not sol.ok
+        assert np.isfinite(sol.x).all()
+    assert make_backend(name).solve(_infeasible(qps[3])).status is Status.INFEASIBLE
+    assert backend.solve(qps[4]).status is Status.SOLVED
 
 
 def test_every_backend_module_with_a_status_map_is_covered() -> None:
-    """A new backend module with a module-level STATUS map must get a test here or in
-    test_backends_dense.py (quadprog, daqp, piqp there; osqp, clarabel, proxqp here)."""
+    """A new backend module with a module-level STATUS map must get its main statuses into
+    MAIN_STATUSES (quadprog's two messages are tested in test_backends_dense.py)."""
     import importlib
     import pkgutil
 
@@ -932,5 +916,5 @@ def test_every_backend_module_with_a_status_map_is_covered() -> None:
         table = getattr(module, "STATUS", None)
         if isinstance(table, dict) and all(isinstance(v, Status) for v in table.values()):
             with_map.add(info.name)
-    assert with_map == {"osqp", "clarabel", "proxqp", "daqp", "piqp", "quadprog"}
+    assert with_map == set(MAIN_STATUSES) | {"quadprog"}
 

@@ -8,15 +8,16 @@ factorisation are reused. With update = false a fresh solver is built each step 
 present rows only. Clarabel cannot warm start (an interior-point method starts from its own
 central point every time): there is no warm_start option.
 
-solver_time is Clarabel's solution.solve_time, which is the total of its timers: the setup of
-the solver's construction (KKT init, equilibration, presolve), solve() and post-processing.
-On the update path that setup is the first construction's, a constant offset carried by every
-later step (~60 us at N = 3), so solver_time can exceed the wall time of an update + solve.
-Clarabel's Python API gives no separate solve timer (print_timers writes to stdout only).
+solver_time is the wall time of the solve() call itself (perf_counter_ns around it), not
+Clarabel's solution.solve_time: that one is the total of its timers including the setup of the
+solver's construction, which on the update path is the first construction's, a stale offset
+(~60 us at N = 3) that made it exceed the wall time of the whole call. Clarabel's Python API
+gives no separate solve timer, so the "own" time here includes the (small) binding overhead.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -124,7 +125,9 @@ class Clarabel(Backend):
 
     def solve(self, qp: QP) -> Solution:
         rows = self._run(qp)
+        start = time.perf_counter_ns()
         sol = self._solver.solve()
+        solve_s = (time.perf_counter_ns() - start) * 1e-9
         status = STATUS.get(str(sol.status), Status.FAILED)
         x = np.array(sol.x)
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
@@ -138,5 +141,5 @@ class Clarabel(Backend):
             z_box=z[R : R + n] - z[R + n :],
             status=status,
             iterations=int(sol.iterations),
-            solver_time=float(sol.solve_time),
+            solver_time=solve_s,
         )

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import ScaraQPError
+from .errors import ConfigError, ScaraQPError
 from .scenario import MODELS
 
 
@@ -25,6 +25,12 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
         help="override a scenario field, e.g. --set safety.d0=0.05 --set duration=2 "
         "(robots: --set robots.0.q0=[0.1,0.2]); repeatable",
     )
+
+
+def _folder(path: str | None) -> None:
+    """--out must be a folder or not exist yet (checked before any run)."""
+    if path is not None and Path(path).exists() and not Path(path).is_dir():
+        raise ConfigError("--out", path, "exists and is not a folder")
 
 
 def _load(args: argparse.Namespace):
@@ -55,6 +61,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .outputs import write_run
     from .simulate import simulate
 
+    _folder(args.out)
     sc, backend = _load(args)
     update, close = _progress(sc.n_steps, f"{sc.name} {backend.spec}")
     trace = simulate(sc, backend, reference=args.reference, progress=update)
@@ -75,6 +82,8 @@ def cmd_dump(args: argparse.Namespace) -> int:
     from .outputs import write_qps
     from .simulate import simulate
 
+    if Path(args.out).is_dir():
+        raise ConfigError("--out", args.out, "is a folder; name the .npz file to write")
     sc, backend = _load(args)
     trace = simulate(sc, backend, keep_qps=True)
     write_qps(trace, Path(args.out))
@@ -128,6 +137,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .publish import write_report
     from .sweep import read_sweep
 
+    _folder(args.out)
+    if args.workers < 1:
+        raise ConfigError("--workers", str(args.workers), "must be a positive integer")
     sweep = read_sweep(args.sweep)
     out = Path(args.out)
     bar, close = _sweep_progress(len(sweep.tasks), sweep.name)
@@ -163,6 +175,8 @@ def _sweep_progress(total: int, label: str):
 def cmd_animate(args: argparse.Namespace) -> int:
     from .animate import animate_run
 
+    if args.fps < 1:
+        raise ConfigError("--fps", str(args.fps), "must be a positive integer")
     path = animate_run(Path(args.run_dir), Path(args.out), fps=args.fps)
     print(f"{args.run_dir} -> {path}")
     return 0

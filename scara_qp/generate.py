@@ -2,11 +2,14 @@
 meeting its neighbours, for scaling studies (N = 2 .. 128).
 
 Robots sit on a grid of spacing SPACING (one row for line-N, ceil(sqrt N) columns for grid-N).
-Each end effector runs a circle of radius RADIUS about its own base. Neighbours are mirror
-images: across a vertical grid line the angle maps to pi - angle, across a horizontal one to
--angle, so direction and elbow branch alternate in a checkerboard. The end effectors of two
-horizontal (vertical) neighbours then face each other once per period, SPACING - 2 RADIUS
-= 1 cm apart, inside d0 = 3 cm: every neighbour pair binds its barrier once per period.
+Each end effector runs a counter-clockwise circle of radius RADIUS about its own base;
+neighbours (horizontal or vertical) are half a period apart and on opposite elbow branches, in
+a checkerboard. Two neighbours' end effectors then face each other once per period,
+SPACING - 2 RADIUS = 1 cm apart, inside d0 = 3 cm: every neighbour pair binds its barrier.
+Horizontal neighbours face each other at angles 0 or pi, vertical ones at pi/2 or 3 pi/2; every
+arm starts at pi/4 (or 5 pi/4), an eighth of a period from any meeting; the opposite elbow
+branches keep the links of facing neighbours from crossing there (diagonal neighbours are
+translated copies of each other and keep their distance).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Any
 
 from .errors import ConfigError
 
-SPACING, RADIUS, LINKS, PERIOD, PHASE0 = 0.45, 0.22, [0.3, 0.25], 5.0, math.pi / 4
+SPACING, RADIUS, LINKS, PERIOD = 0.45, 0.22, [0.3, 0.25], 5.0
 N_MIN, N_MAX = 2, 128
 
 
@@ -28,21 +31,21 @@ def generated(family: str, n: int, src: str) -> dict[str, Any]:
     robots = []
     for k in range(n):
         row, col = divmod(k, cols)
-        flip = (row + col) % 2  # an odd number of mirrors reverses direction and elbow
         base = [col * SPACING, row * SPACING]
-        phase = math.pi * (col % 2) + (-1) ** flip * PHASE0
+        odd = (row + col) % 2
+        phase = math.pi / 4 + math.pi * odd
         robots.append(
             {
                 "base": base,
                 "links": list(LINKS),
-                "elbow": "negative" if flip else "positive",
+                "elbow": "positive" if odd else "negative",
                 "trajectory": {
                     "kind": "circle",
                     "center": base,
                     "radius": RADIUS,
                     "period": PERIOD,
                     "phase": phase,
-                    "direction": "cw" if flip else "ccw",
+                    "direction": "ccw",
                 },
             }
         )
@@ -51,8 +54,8 @@ def generated(family: str, n: int, src: str) -> dict[str, Any]:
         "name": f"{family}-{n}",
         "description": (
             f"Generated: {n} SCARAs on a grid ({shape}, spacing {SPACING} m), circles of radius "
-            f"{RADIUS} m about their bases, neighbours mirrored so that each pair of horizontal "
-            "or vertical neighbours comes within 1 cm once per period (d0 = 3 cm)."
+            f"{RADIUS} m about their bases, neighbours half a period apart so that each pair of "
+            "horizontal or vertical neighbours comes within 1 cm once per period (d0 = 3 cm)."
         ),
         "dt": 0.001,
         "duration": PERIOD,

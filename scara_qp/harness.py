@@ -7,6 +7,8 @@ where it stopped; a file that does not parse as this table is reported, never ap
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -117,11 +119,18 @@ def read_results(path: Path) -> pd.DataFrame:
     if not path.exists():
         return pd.DataFrame(columns=KEY_COLUMNS)
     try:
-        df = pd.read_csv(path, keep_default_na=True)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
+        lines = list(csv.reader(io.StringIO(path.read_text(encoding="utf-8"))))
+        df = pd.read_csv(path, dtype={"error": str})
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error) as e:
         raise ResultsError(
             f"{path}: not a readable results table ({e}); move it away or pick another --out"
         ) from None
+    short = [k for k, line in enumerate(lines[1:], start=2) if len(line) != len(lines[0])]
+    if short:
+        raise ResultsError(
+            f"{path}: corrupted results table (line {short[0]} has {len(lines[short[0] - 1])} "
+            f"fields, the header {len(lines[0])}); move it away or pick another --out"
+        )
     missing = [c for c in KEY_COLUMNS + ["error"] if c not in df.columns]
     if missing:
         raise ResultsError(
@@ -130,6 +139,7 @@ def read_results(path: Path) -> pd.DataFrame:
         )
     if df[KEY_COLUMNS].isna().any().any():
         raise ResultsError(f"{path}: corrupted results table (a row with empty key fields)")
+    df["error"] = df["error"].fillna("")
     return df
 
 

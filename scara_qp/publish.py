@@ -109,6 +109,7 @@ def figures(df: pd.DataFrame, out: Path, per_backend: bool = True) -> list[Path]
                 ]
             ]
             series = [t.solve_ns[WARMUP_STEPS:] / 1e3 for t in runs if t is not None]
+            series = [s for s in series if s.size]  # runs shorter than the warm-up: no times
             if series:
                 times[backend] = np.concatenate(series)
         if times:

@@ -19,6 +19,7 @@ from .kinematics import Arms
 from .trajectory import KINDS, Trajectories, from_specs
 
 MODELS = ("points", "closest", "capsules")
+MAX_STEPS = 10**8  # a run's arrays are preallocated: refuse what cannot fit
 
 
 def _passthrough(v: Any, src: str, field: str) -> Any:
@@ -136,6 +137,14 @@ def _joint_limits(value: float | list[float], n: int, src: str) -> np.ndarray:
 def validate(raw: dict[str, Any], src: str) -> Scenario:
     """Check every field of a scenario table and build the Scenario; raises ConfigError."""
     top = s.table(raw, TOP, src, "")
+    steps = top["duration"] / top["dt"]
+    if not steps >= 0.5 or steps > MAX_STEPS:  # also catches an overflow to inf
+        raise ConfigError(
+            src,
+            "duration",
+            f"must span 1 to {MAX_STEPS:.0e} steps of dt = {top['dt']:g} s, "
+            f"got {top['duration']:g} s",
+        )
     safety = s.table(top["safety"], SAFETY, src, "safety")
     control = s.table(top["control"], CONTROL, src, "control")
     if not isinstance(top["robots"], list) or not top["robots"]:
@@ -240,9 +249,7 @@ def read(spec: str) -> tuple[dict[str, Any], str]:
     """The raw table and its source name for a TOML path, a preset name, or line-N / grid-N."""
     path = Path(spec)
     if spec.endswith(".toml") or path.exists():
-        if not path.is_file():
-            raise ConfigError(spec, "", "no such scenario file")
-        return _parse(path.read_text(encoding="utf-8"), spec), spec
+        return _parse(read_text(path, "scenario"), spec), spec
     if spec in preset_names():
         text = (resources.files("scara_qp") / "presets" / f"{spec}.toml").read_text()
         return _parse(text, f"preset {spec}"), f"preset {spec}"
@@ -258,6 +265,16 @@ def read(spec: str) -> tuple[dict[str, Any], str]:
         + ", ".join(preset_names())
         + "; generated: line-N, grid-N (N = 2..128)",
     )
+
+
+def read_text(path: Path, what: str) -> str:
+    """The UTF-8 text of a user's file; a missing or unreadable one is a ConfigError."""
+    if not path.is_file():
+        raise ConfigError(str(path), "", f"no such {what} file")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(str(path), "", f"not a readable UTF-8 TOML file ({e})") from None
 
 
 def _parse(text: str, src: str) -> dict[str, Any]:

@@ -123,7 +123,12 @@ def simulate(
         res = residuals(qp, sol.x, sol.z, sol.z_box) if _shaped(sol, qp) else None
         if res is not None:
             rec["primal"][k] = res.primal
-            rec["dual"][k], rec["gap"][k] = (res.dual, res.gap) if duals else (np.nan, np.nan)
+            # nan means "no duals reported"; a backend that reports non-finite ones gets inf
+            rec["dual"][k], rec["gap"][k] = (
+                (np.nan_to_num(res.dual, nan=np.inf), np.nan_to_num(res.gap, nan=np.inf))
+                if duals
+                else (np.nan, np.nan)
+            )
         else:
             rec["primal"][k] = rec["dual"][k] = rec["gap"][k] = np.nan
         rec["opt_error"][k] = (

@@ -13,7 +13,7 @@ from typing import Any
 from . import schema as s
 from .backends import PROFILES, available, make_backend
 from .errors import ConfigError, ScaraQPError
-from .scenario import MODELS, load
+from .scenario import MODELS, load, parse_override, read_text
 
 
 @dataclass(frozen=True)
@@ -94,11 +94,9 @@ def read_sweep(path: str | None = None) -> Sweep:
     """Load and validate a sweep file (default: the packaged default sweep). Every scenario and
     backend spec is checked before anything runs."""
     src = path or default_path()
-    p = Path(src)
-    if not p.is_file():
-        raise ConfigError(src, "", "no such sweep file")
+    text = read_text(Path(src), "sweep")
     try:
-        raw = tomllib.loads(p.read_text())
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(src, "", f"TOML syntax error: {e}") from None
     top = s.table(raw, TOP, src, "")
@@ -121,6 +119,11 @@ def read_sweep(path: str | None = None) -> Sweep:
         backends = [
             b for spec in group["backends"] for b in (all_backends() if spec == "all" else [spec])
         ]
+        for k, item in enumerate(group["set"]):
+            try:
+                parse_override(item)
+            except ConfigError as e:
+                raise ConfigError(src, f"{where}.set[{k}]", e.message) from None
         for spec in backends:
             try:
                 make_backend(spec)

@@ -47,8 +47,15 @@ class Trajectories:
     def _evaluate(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r, rdot = np.empty((*times.shape, 2)), np.empty((*times.shape, 2))
         _evaluate(
-            self.center, self.radius, self.omega, self.phase, self.sweep, self.line_period,
-            times, r, rdot,
+            self.center,
+            self.radius,
+            self.omega,
+            self.phase,
+            self.sweep,
+            self.line_period,
+            times,
+            r,
+            rdot,
         )
         return r, rdot
 

@@ -4,9 +4,7 @@ makes infeasible, solvers that return garbage or raise) never crash the loop and
 NaN into q; every backend's status map covers its solver's statuses.
 
 Bad inputs run through the real CLI, in process (scara_qp.cli.main with capsys) and, for a few,
-as a real subprocess (exit status, no traceback). Tests marked xfail(strict) show a bug in the
-package: the reason names it.
-"""
+as a real subprocess (exit status, no traceback)."""
 
 from __future__ import annotations
 
@@ -113,56 +111,132 @@ COLLINEAR_1, COLLINEAR_2 = "q0 = [0.0, 1.5]", f"q0 = [{math.pi!r}, 1.5]"
 # (id, mutation of base_text(), field named in the message ("" = the file as a whole),
 #  fragments the message must hold: what is wrong and what is allowed)
 SCENARIO_CASES: list[tuple[str, Mutation, str, tuple[str, ...]]] = [
-    ("syntax-unclosed-list", sub("base = [0.5, 0.0]", "base = [0.5, 0.0"), "",
-     ("TOML syntax error",)),
+    (
+        "syntax-unclosed-list",
+        sub("base = [0.5, 0.0]", "base = [0.5, 0.0"),
+        "",
+        ("TOML syntax error",),
+    ),
     ("syntax-bare-word", sub('model = "points"', "model = points"), "", ("TOML syntax error",)),
-    ("unknown-top-key", lambda t: 'colour = "red"\n' + t, "colour",
-     ("unknown key", "allowed keys: name, description, dt, duration, safety, control, robots")),
-    ("unknown-safety-key", sub("[safety]\n", "[safety]\nd1 = 0.1\n"), "safety.d1",
-     ("unknown key", "model, d0, gain, link_radius, allow_unsafe_start, cull")),
-    ("unknown-robot-key", robot_lines(1, "mass = 2.0"), "robots[1].mass",
-     ("unknown key", "base, links, q0, elbow, trajectory")),
-    ("unknown-trajectory-key", sub('direction = "cw"', 'direction = "cw"\nspeed = 1.0'),
-     "robots[2].trajectory.speed", ("unknown key", "center, radius, period")),
+    (
+        "unknown-top-key",
+        lambda t: 'colour = "red"\n' + t,
+        "colour",
+        ("unknown key", "allowed keys: name, description, dt, duration, safety, control, robots"),
+    ),
+    (
+        "unknown-safety-key",
+        sub("[safety]\n", "[safety]\nd1 = 0.1\n"),
+        "safety.d1",
+        ("unknown key", "model, d0, gain, link_radius, allow_unsafe_start, cull"),
+    ),
+    (
+        "unknown-robot-key",
+        robot_lines(1, "mass = 2.0"),
+        "robots[1].mass",
+        ("unknown key", "base, links, q0, elbow, trajectory"),
+    ),
+    (
+        "unknown-trajectory-key",
+        sub('direction = "cw"', 'direction = "cw"\nspeed = 1.0'),
+        "robots[2].trajectory.speed",
+        ("unknown key", "center, radius, period"),
+    ),
     ("dt-string", sub("dt = 0.001", 'dt = "0.001"'), "dt", ("must be a number", "'0.001'")),
-    ("links-number", sub("links = [0.3, 0.25]", "links = 0.55", nth=1), "robots[1].links",
-     ("must be a list of 2 numbers",)),
-    ("cull-int", sub("gain = 10.0", "gain = 10.0\ncull = 1"), "safety.cull",
-     ("must be true or false",)),
+    (
+        "links-number",
+        sub("links = [0.3, 0.25]", "links = 0.55", nth=1),
+        "robots[1].links",
+        ("must be a list of 2 numbers",),
+    ),
+    (
+        "cull-int",
+        sub("gain = 10.0", "gain = 10.0\ncull = 1"),
+        "safety.cull",
+        ("must be true or false",),
+    ),
     ("dt-zero", sub("dt = 0.001", "dt = 0.0"), "dt", ("must be > 0",)),
     ("duration-negative", sub("duration = 0.01", "duration = -1.0"), "duration", ("must be > 0",)),
-    ("link-zero", sub("links = [0.3, 0.25]", "links = [0.3, 0.0]", nth=2), "robots[2].links[1]",
-     ("must be > 0",)),
-    ("radius-negative", sub("radius = 0.12", "radius = -0.12"), "robots[1].trajectory.radius",
-     ("must be > 0",)),
+    (
+        "link-zero",
+        sub("links = [0.3, 0.25]", "links = [0.3, 0.0]", nth=2),
+        "robots[2].links[1]",
+        ("must be > 0",),
+    ),
+    (
+        "radius-negative",
+        sub("radius = 0.12", "radius = -0.12"),
+        "robots[1].trajectory.radius",
+        ("must be > 0",),
+    ),
     ("d0-nan", sub("\nd0 = 0.03\n", "\nd0 = nan\n"), "safety.d0", ("must be finite",)),
-    ("qdot-inf", sub("qdot_max = 3.0", "qdot_max = inf"), "control.qdot_max",
-     ("must be finite",)),
-    ("base-nan", sub("base = [0.5, 0.0]", "base = [nan, 0.0]"), "robots[2].base[0]",
-     ("must be finite",)),
-    ("phase-minus-inf", sub("phase = 0.0", "phase = -inf", nth=0), "robots[0].trajectory.phase",
-     ("must be finite",)),
-    ("huge-integer", sub("duration = 0.01", "duration = 1" + "0" * 400), "duration",
-     ("must be finite",)),
-    ("model-unknown", sub('model = "points"', 'model = "spheres"'), "safety.model",
-     ("must be one of points, closest, capsules", "'spheres'")),
-    ("kind-unknown", sub('kind = "circle"', 'kind = "spiral"', nth=0), "robots[0].trajectory.kind",
-     ("must be one of circle, line, hold",)),
+    ("qdot-inf", sub("qdot_max = 3.0", "qdot_max = inf"), "control.qdot_max", ("must be finite",)),
+    (
+        "base-nan",
+        sub("base = [0.5, 0.0]", "base = [nan, 0.0]"),
+        "robots[2].base[0]",
+        ("must be finite",),
+    ),
+    (
+        "phase-minus-inf",
+        sub("phase = 0.0", "phase = -inf", nth=0),
+        "robots[0].trajectory.phase",
+        ("must be finite",),
+    ),
+    (
+        "huge-integer",
+        sub("duration = 0.01", "duration = 1" + "0" * 400),
+        "duration",
+        ("must be finite",),
+    ),
+    (
+        "model-unknown",
+        sub('model = "points"', 'model = "spheres"'),
+        "safety.model",
+        ("must be one of points, closest, capsules", "'spheres'"),
+    ),
+    (
+        "kind-unknown",
+        sub('kind = "circle"', 'kind = "spiral"', nth=0),
+        "robots[0].trajectory.kind",
+        ("must be one of circle, line, hold",),
+    ),
     ("missing-d0", sub("\nd0 = 0.03\n", "\n"), "safety.d0", ("missing required field",)),
-    ("missing-robots", lambda t: t[: t.index("[[robots]]")], "robots",
-     ("missing required field",)),
-    ("qdot-wrong-length", sub("qdot_max = 3.0", "qdot_max = [1.0, 2.0, 3.0, 4.0]"),
-     "control.qdot_max", ("2 numbers (per joint) or 6 numbers", "got 4 numbers")),
-    ("unreachable-circle", sub("center = [0.38, 0.05]", "center = [1.5, 0.05]"),
-     "robots[1].trajectory", ("leaves the reachable annulus [0.05, 0.55] m of robots[1]",)),
-    ("duplicate-robots", sub("base = [0.5, 0.0]", "base = [0.0, 0.0]"), "robots[2].base",
-     ("duplicates the base of robots[1]",)),
-    ("inside-d0-at-start", robot_lines(1, INSIDE_D0), "robots",
-     ("robots[1] and robots[2]", "closer than safety.d0 = 0.03 m", "allow_unsafe_start = true")),
-    ("capsules-crossing-at-start",
-     both(sub('model = "points"', 'model = "capsules"'), robot_lines(1, CROSS_1),
-          robot_lines(2, CROSS_2)),
-     "robots", ("robots[1] and robots[2]", "(capsules model)", "allow_unsafe_start = true")),
+    ("missing-robots", lambda t: t[: t.index("[[robots]]")], "robots", ("missing required field",)),
+    (
+        "qdot-wrong-length",
+        sub("qdot_max = 3.0", "qdot_max = [1.0, 2.0, 3.0, 4.0]"),
+        "control.qdot_max",
+        ("2 numbers (per joint) or 6 numbers", "got 4 numbers"),
+    ),
+    (
+        "unreachable-circle",
+        sub("center = [0.38, 0.05]", "center = [1.5, 0.05]"),
+        "robots[1].trajectory",
+        ("leaves the reachable annulus [0.05, 0.55] m of robots[1]",),
+    ),
+    (
+        "duplicate-robots",
+        sub("base = [0.5, 0.0]", "base = [0.0, 0.0]"),
+        "robots[2].base",
+        ("duplicates the base of robots[1]",),
+    ),
+    (
+        "inside-d0-at-start",
+        robot_lines(1, INSIDE_D0),
+        "robots",
+        ("robots[1] and robots[2]", "closer than safety.d0 = 0.03 m", "allow_unsafe_start = true"),
+    ),
+    (
+        "capsules-crossing-at-start",
+        both(
+            sub('model = "points"', 'model = "capsules"'),
+            robot_lines(1, CROSS_1),
+            robot_lines(2, CROSS_2),
+        ),
+        "robots",
+        ("robots[1] and robots[2]", "(capsules model)", "allow_unsafe_start = true"),
+    ),
 ]
 
 
@@ -192,11 +266,15 @@ def test_the_crossing_start_is_safe_for_the_points_model(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize(
-    ("mutate", "field", "fragments"), [c[1:] for c in SCENARIO_CASES],
+    ("mutate", "field", "fragments"),
+    [c[1:] for c in SCENARIO_CASES],
     ids=[c[0] for c in SCENARIO_CASES],
 )
 def test_bad_scenario_file_fails_before_any_run(
-    mutate: Mutation, field: str, fragments: tuple[str, ...], capsys: pytest.CaptureFixture[str],
+    mutate: Mutation,
+    field: str,
+    fragments: tuple[str, ...],
+    capsys: pytest.CaptureFixture[str],
     tmp_path: Path,
 ) -> None:
     path = tmp_path / "bad.toml"
@@ -213,8 +291,14 @@ def test_bad_scenario_file_fails_before_any_run(
     ("spec", "fragments"),
     [
         ("nosuch.toml", ("nosuch.toml: no such scenario file",)),
-        ("paper-fre", ("paper-fre: not a scenario file, a preset",
-                       "presets: paper-encounter, paper-free", "line-N, grid-N")),
+        (
+            "paper-fre",
+            (
+                "paper-fre: not a scenario file, a preset",
+                "presets: paper-encounter, paper-free",
+                "line-N, grid-N",
+            ),
+        ),
         ("line-1", ("line-1: N must be in 2..128, got 1",)),
         ("grid-500", ("grid-500: N must be in 2..128, got 500",)),
     ],
@@ -270,7 +354,7 @@ BACKEND_CASES: list[tuple[str, tuple[str, ...]]] = [
     ("nosuch", ("unknown backend 'nosuch'", "available: " + ", ".join(available()))),
     ("daqp:bogus=1", ("daqp: unknown option 'bogus'; options: eps, warm_start, max_iter",)),
     ("quadprog:eps=1e-9", ("quadprog: unknown option 'eps'; options: none",)),
-    ("daqp:max_iter=abc", ("daqp: option max_iter must be int, got 'abc'",)),
+    ("daqp:max_iter=abc", ("daqp: option max_iter must be an integer, got 'abc'",)),
     ("osqp:polish=maybe", ("osqp: option polish must be true or false, got 'maybe'",)),
     ("daqp:eps=nan", ("daqp: option eps must be finite, got 'nan'",)),
     ("daqp:eps=inf", ("daqp: option eps must be finite",)),
@@ -280,31 +364,38 @@ BACKEND_CASES: list[tuple[str, tuple[str, ...]]] = [
 ]
 
 
-@pytest.mark.parametrize(
-    ("spec", "fragments"), BACKEND_CASES, ids=[c[0] for c in BACKEND_CASES]
-)
+@pytest.mark.parametrize(("spec", "fragments"), BACKEND_CASES, ids=[c[0] for c in BACKEND_CASES])
 def test_bad_backend_fails_before_any_run(
     spec: str, fragments: tuple[str, ...], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     out_dir = tmp_path / "out"
     rc, out, err = cli(
-        capsys, "run", "paper-encounter", "--set", "duration=0.01", "--backend", spec,
-        "--out", str(out_dir),
+        capsys,
+        "run",
+        "paper-encounter",
+        "--set",
+        "duration=0.01",
+        "--backend",
+        spec,
+        "--out",
+        str(out_dir),
     )
     assert_user_error(rc, err, *fragments)
     assert out == "" and not out_dir.exists()
 
 
-BAD_OPTION_VALUES = ["daqp:max_iter=0", "daqp:max_iter=-3", "daqp:max_iter=1.5", "daqp:eps=-1",
-                     "osqp:eps=0", "piqp:max_iter=-1", "rnn:k0=-5", "rnn:k0=0"]
+BAD_OPTION_VALUES = [
+    "daqp:max_iter=0",
+    "daqp:max_iter=-3",
+    "daqp:max_iter=1.5",
+    "daqp:eps=-1",
+    "osqp:eps=0",
+    "piqp:max_iter=-1",
+    "rnn:k0=-5",
+    "rnn:k0=0",
+]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: backends/base.py Option.parse accepts any finite value: eps <= 0, max_iter "
-    "<= 0, k0 <= 0 pass, and an int option truncates 1.5 to 1; the run then goes ahead (most "
-    "of them with every step a fallback) instead of failing before it",
-)
 @pytest.mark.parametrize("spec", BAD_OPTION_VALUES)
 def test_out_of_range_backend_option_fails_before_any_run(
     spec: str, capsys: pytest.CaptureFixture[str]
@@ -327,13 +418,9 @@ def test_bad_model_choice_is_an_argparse_error(capsys: pytest.CaptureFixture[str
 # ---- bugs: inputs that pass validation and then fail with a traceback --------------------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: scenario.py validate accepts duration < dt / 2: n_steps = 0 and the run dies in "
-    "metrics (ValueError: zero-size array) instead of a ConfigError on duration",
-)
 @pytest.mark.parametrize(
-    "overrides", [["dt=1", "duration=0.4"], ["dt=0.02", "duration=0.009"]],
+    "overrides",
+    [["dt=1", "duration=0.4"], ["dt=0.02", "duration=0.009"]],
     ids=["dt=1,duration=0.4", "dt=0.02,duration=0.009"],
 )
 def test_duration_shorter_than_one_step(
@@ -344,11 +431,6 @@ def test_duration_shorter_than_one_step(
     assert_user_error(rc, err, "duration")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: scenario.py validate puts no bound on duration / dt: 1e15 steps die in "
-    "simulate (MemoryError) and 1e300 / 1e-300 in Scenario.n_steps (OverflowError)",
-)
 @pytest.mark.parametrize(
     "overrides", [["duration=1e12"], ["duration=1e300", "dt=1e-300"]], ids=["1e15", "inf"]
 )
@@ -358,24 +440,15 @@ def test_absurd_step_count(overrides: list[str], capsys: pytest.CaptureFixture[s
     assert_user_error(rc, err, "duration")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: scenario.py read() calls path.read_text(encoding='utf-8') unguarded: a file "
-    "that is not UTF-8 gives a UnicodeDecodeError traceback",
-)
 def test_scenario_file_not_utf8(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     path = tmp_path / "latin1.toml"
-    path.write_bytes(base_text().replace('name = "paper-encounter"', 'name = "caf\xe9"')
-                     .encode("latin-1"))
+    path.write_bytes(
+        base_text().replace('name = "paper-encounter"', 'name = "caf\xe9"').encode("latin-1")
+    )
     rc, _, err = cli(capsys, "run", str(path))
     assert_user_error(rc, err, str(path))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: cli.py cmd_run / cmd_bench do not check --out before the run: an --out that "
-    "is an existing file fails after the simulation with FileExistsError / NotADirectoryError",
-)
 @pytest.mark.parametrize("command", ["run", "bench"])
 def test_out_is_an_existing_file(
     command: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
@@ -412,51 +485,135 @@ GROUP_KEYS = "allowed keys: label, scenarios, models, backends, profiles, set"
 # (id, mutation of SWEEP ('@TMP@' becomes the test's folder), field, fragments)
 SWEEP_CASES: list[tuple[str, Mutation, str, tuple[str, ...]]] = [
     ("syntax", sub('name = "tiny"', "name = tiny"), "", ("TOML syntax error",)),
-    ("unknown-top-key", lambda t: "colour = 1\n" + t, "colour",
-     ("unknown key", "allowed keys: name, repeats, quick_duration, group")),
-    ("unknown-group-key", sub('label = "g"', 'label = "g"\nweight = 2'), "group[0].weight",
-     ("unknown key", GROUP_KEYS)),
-    ("empty-group-list", lambda t: t[: t.index("[[group]]")] + "group = []\n", "group",
-     ("must be a non-empty array of tables [[group]]",)),
-    ("group-not-tables", lambda t: t[: t.index("[[group]]")] + "group = 3\n", "group",
-     ("must be a non-empty array of tables [[group]]",)),
+    (
+        "unknown-top-key",
+        lambda t: "colour = 1\n" + t,
+        "colour",
+        ("unknown key", "allowed keys: name, repeats, quick_duration, group"),
+    ),
+    (
+        "unknown-group-key",
+        sub('label = "g"', 'label = "g"\nweight = 2'),
+        "group[0].weight",
+        ("unknown key", GROUP_KEYS),
+    ),
+    (
+        "empty-group-list",
+        lambda t: t[: t.index("[[group]]")] + "group = []\n",
+        "group",
+        ("must be a non-empty array of tables [[group]]",),
+    ),
+    (
+        "group-not-tables",
+        lambda t: t[: t.index("[[group]]")] + "group = 3\n",
+        "group",
+        ("must be a non-empty array of tables [[group]]",),
+    ),
     ("missing-group", lambda t: t[: t.index("[[group]]")], "group", ("missing required field",)),
-    ("group-not-a-table", lambda t: t[: t.index("[[group]]")] + "group = [1]\n", "group[0]",
-     ("must be a table",)),
+    (
+        "group-not-a-table",
+        lambda t: t[: t.index("[[group]]")] + "group = [1]\n",
+        "group[0]",
+        ("must be a table",),
+    ),
     ("missing-label", sub('label = "g"\n', ""), "group[0].label", ("missing required field",)),
-    ("empty-models", sub('models = ["points"]', "models = []"), "group[0].models",
-     ("must be a non-empty list of strings",)),
-    ("bad-model", sub('models = ["points"]', 'models = ["points", "spheres"]'),
-     "group[0].models[1]", ("must be one of points, closest, capsules",)),
-    ("bad-profile", sub('profiles = ["default"]', 'profiles = ["ultra"]'), "group[0].profiles[0]",
-     ("must be one of default, high, low",)),
-    ("scenarios-string", sub('scenarios = ["paper-encounter"]', 'scenarios = "paper-encounter"'),
-     "group[0].scenarios", ("must be a non-empty list of strings",)),
-    ("unknown-backend", sub('"quadprog"]', '"nosuch"]'), "group[0].backends",
-     ("unknown backend 'nosuch'", "available: ")),
-    ("unknown-backend-option", sub('"quadprog"]', '"osqp:rho=1"]'), "group[0].backends",
-     ("osqp: unknown option 'rho'; options: eps, warm_start, max_iter, polish, adaptive_rho",)),
-    ("scenario-missing-file", sub('["paper-encounter"]', '["@TMP@/nosuch.toml"]'),
-     "group[0].scenarios[0]", ("@TMP@/nosuch.toml: no such scenario file",)),
-    ("scenario-invalid-file", sub('["paper-encounter"]', '["paper-free", "@TMP@/scene.toml"]'),
-     "group[0].scenarios[1]", ("@TMP@/scene.toml: dt: must be > 0, got 0.0",)),
-    ("scenario-unknown-preset", sub('["paper-encounter"]', '["paper-fre"]'),
-     "group[0].scenarios[0]", ("presets: paper-encounter, paper-free",)),
-    ("scenario-bad-set", sub('label = "g"', 'label = "g"\nset = ["safety.d0=-1"]'),
-     "group[0].scenarios[0]", ("preset paper-encounter: safety.d0: must be > 0",)),
-    ("repeats-float", sub("repeats = 2", "repeats = 2.5"), "repeats",
-     ("must be an integer >= 1, got 2.5",)),
+    (
+        "empty-models",
+        sub('models = ["points"]', "models = []"),
+        "group[0].models",
+        ("must be a non-empty list of strings",),
+    ),
+    (
+        "bad-model",
+        sub('models = ["points"]', 'models = ["points", "spheres"]'),
+        "group[0].models[1]",
+        ("must be one of points, closest, capsules",),
+    ),
+    (
+        "bad-profile",
+        sub('profiles = ["default"]', 'profiles = ["ultra"]'),
+        "group[0].profiles[0]",
+        ("must be one of default, high, low",),
+    ),
+    (
+        "scenarios-string",
+        sub('scenarios = ["paper-encounter"]', 'scenarios = "paper-encounter"'),
+        "group[0].scenarios",
+        ("must be a non-empty list of strings",),
+    ),
+    (
+        "unknown-backend",
+        sub('"quadprog"]', '"nosuch"]'),
+        "group[0].backends",
+        ("unknown backend 'nosuch'", "available: "),
+    ),
+    (
+        "unknown-backend-option",
+        sub('"quadprog"]', '"osqp:rho=1"]'),
+        "group[0].backends",
+        ("osqp: unknown option 'rho'; options: eps, warm_start, max_iter, polish, adaptive_rho",),
+    ),
+    (
+        "scenario-missing-file",
+        sub('["paper-encounter"]', '["@TMP@/nosuch.toml"]'),
+        "group[0].scenarios[0]",
+        ("@TMP@/nosuch.toml: no such scenario file",),
+    ),
+    (
+        "scenario-invalid-file",
+        sub('["paper-encounter"]', '["paper-free", "@TMP@/scene.toml"]'),
+        "group[0].scenarios[1]",
+        ("@TMP@/scene.toml: dt: must be > 0, got 0.0",),
+    ),
+    (
+        "scenario-unknown-preset",
+        sub('["paper-encounter"]', '["paper-fre"]'),
+        "group[0].scenarios[0]",
+        ("presets: paper-encounter, paper-free",),
+    ),
+    (
+        "scenario-bad-set",
+        sub('label = "g"', 'label = "g"\nset = ["safety.d0=-1"]'),
+        "group[0].scenarios[0]",
+        ("preset paper-encounter: safety.d0: must be > 0",),
+    ),
+    (
+        "repeats-float",
+        sub("repeats = 2", "repeats = 2.5"),
+        "repeats",
+        ("must be an integer >= 1, got 2.5",),
+    ),
     ("repeats-zero", sub("repeats = 2", "repeats = 0"), "repeats", ("must be an integer >= 1",)),
-    ("repeats-string", sub("repeats = 2", 'repeats = "2"'), "repeats",
-     ("must be an integer >= 1, got '2'",)),
-    ("repeats-bool", sub("repeats = 2", "repeats = true"), "repeats",
-     ("must be an integer >= 1, got True",)),
-    ("quick-duration-nan", sub("quick_duration = 0.05", "quick_duration = nan"), "quick_duration",
-     ("must be finite",)),
-    ("quick-duration-zero", sub("quick_duration = 0.05", "quick_duration = 0"), "quick_duration",
-     ("must be > 0",)),
-    ("duplicate-run", sub('"quadprog"]', '"daqp"]'), "group",
-     ("the same run appears twice: paper-encounter|points|daqp|default|0",)),
+    (
+        "repeats-string",
+        sub("repeats = 2", 'repeats = "2"'),
+        "repeats",
+        ("must be an integer >= 1, got '2'",),
+    ),
+    (
+        "repeats-bool",
+        sub("repeats = 2", "repeats = true"),
+        "repeats",
+        ("must be an integer >= 1, got True",),
+    ),
+    (
+        "quick-duration-nan",
+        sub("quick_duration = 0.05", "quick_duration = nan"),
+        "quick_duration",
+        ("must be finite",),
+    ),
+    (
+        "quick-duration-zero",
+        sub("quick_duration = 0.05", "quick_duration = 0"),
+        "quick_duration",
+        ("must be > 0",),
+    ),
+    (
+        "duplicate-run",
+        sub('"quadprog"]', '"daqp"]'),
+        "group",
+        ("the same run appears twice: paper-encounter|points|daqp|default|0",),
+    ),
 ]
 
 
@@ -476,11 +633,15 @@ def test_unmutated_sweep_runs(capsys: pytest.CaptureFixture[str], tmp_path: Path
 
 
 @pytest.mark.parametrize(
-    ("mutate", "field", "fragments"), [c[1:] for c in SWEEP_CASES],
+    ("mutate", "field", "fragments"),
+    [c[1:] for c in SWEEP_CASES],
     ids=[c[0] for c in SWEEP_CASES],
 )
 def test_bad_sweep_file_fails_before_any_run(
-    mutate: Mutation, field: str, fragments: tuple[str, ...], capsys: pytest.CaptureFixture[str],
+    mutate: Mutation,
+    field: str,
+    fragments: tuple[str, ...],
+    capsys: pytest.CaptureFixture[str],
     tmp_path: Path,
 ) -> None:
     (tmp_path / "scene.toml").write_text(sub("dt = 0.001", "dt = 0.0")(base_text()))
@@ -494,12 +655,6 @@ def test_bad_sweep_file_fails_before_any_run(
     assert out == "" and not out_dir.exists()  # no half-written results
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: publish.py write_report (line 111) slices solve_ns[WARMUP_STEPS:] of each "
-    "timing trace: with a run of <= 10 steps every series is empty and "
-    "plots.runtime_distribution raises ValueError, a traceback after the sweep ran",
-)
 def test_sweep_shorter_than_the_warmup_reports(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
@@ -516,11 +671,6 @@ def test_missing_sweep_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: sweep.py read_sweep reads the file with p.read_text() unguarded (and in the "
-    "locale's encoding): a file that is not UTF-8 gives a UnicodeDecodeError traceback",
-)
 def test_sweep_file_not_utf8(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     path = tmp_path / "latin1.toml"
     path.write_bytes(SWEEP.replace('"tiny"', '"caf\xe9"').encode("latin-1"))
@@ -529,11 +679,6 @@ def test_sweep_file_not_utf8(capsys: pytest.CaptureFixture[str], tmp_path: Path)
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: sweep.py read_sweep applies a group's `set` only inside load(): a malformed "
-    "entry is reported as group[0].scenarios[0], not as the field that holds it, group[0].set[0]",
-)
 def test_malformed_set_entry_names_the_set_field(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
@@ -557,18 +702,16 @@ def test_animate_folder_without_run(capsys: pytest.CaptureFixture[str], tmp_path
     assert_user_error(rc, err, f"{tmp_path / 'summary.json'}: missing")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: cli.py animate --fps takes any int: 0 dies in PillowWriter (ZeroDivisionError) "
-    "and a negative one in PIL (OverflowError), a traceback instead of exit 2",
-)
 @pytest.mark.parametrize("fps", ["0", "-5"])
 def test_animate_bad_fps(fps: str, capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
-    assert cli(capsys, "run", "paper-encounter", "--set", "duration=0.005", "--out",
-               str(run_dir))[0] == 0
-    rc, _, err = cli(capsys, "animate", str(run_dir), "--out", str(tmp_path / "a.gif"),
-                     "--fps", fps)
+    assert (
+        cli(capsys, "run", "paper-encounter", "--set", "duration=0.005", "--out", str(run_dir))[0]
+        == 0
+    )
+    rc, _, err = cli(
+        capsys, "animate", str(run_dir), "--out", str(tmp_path / "a.gif"), "--fps", fps
+    )
     assert_user_error(rc, err, "--fps")
 
 
@@ -577,8 +720,11 @@ def test_animate_bad_fps(fps: str, capsys: pytest.CaptureFixture[str], tmp_path:
 
 def run_cli(*argv: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "scara_qp.cli", *argv], capture_output=True, text=True,
-        timeout=120, cwd=cwd,
+        [sys.executable, "-m", "scara_qp.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=cwd,
     )
 
 
@@ -591,8 +737,10 @@ def test_subprocess_exit_status_and_no_traceback(tmp_path: Path) -> None:
     bad_sweep.write_text(sub('"quadprog"]', '"nosuch"]')(SWEEP))
     cases = [
         (["run", str(bad_scene)], f"{bad_scene}: safety.d0: must be > 0"),
-        (["bench", str(bad_sweep), "--out", "out", "--quick"],
-         f"{bad_sweep}: group[0].backends: unknown backend 'nosuch'"),
+        (
+            ["bench", str(bad_sweep), "--out", "out", "--quick"],
+            f"{bad_sweep}: group[0].backends: unknown backend 'nosuch'",
+        ),
         (["animate", "nope", "--out", "a.gif"], "nope: no such run folder"),
     ]
     for argv, fragment in cases:
@@ -621,7 +769,8 @@ HARD_CASES: dict[str, list[str]] = {
     "singular-q2-pi": ["control.regularization=0", f"robots.0.q0=[1.0,{math.pi!r}]"],
     # ... and kept singular: robot 0 holds a point on its outer reach circle (IK gives q2 = 0)
     "singular-hold-full-reach": [
-        "control.regularization=0", 'robots.0.trajectory={kind="hold", point=[-0.6, 0.55]}'
+        "control.regularization=0",
+        'robots.0.trajectory={kind="hold", point=[-0.6, 0.55]}',
     ],
     "pair-inside-d0": [UNSAFE, q0(1, INSIDE_D0)],
     # inside d0 and a velocity box too small to get out at the barrier's rate: infeasible QPs
@@ -739,8 +888,13 @@ GARBAGE: dict[str, Callable[[QP], Solution]] = {
     "failed-with-x": lambda qp: _like(qp, np.ones(qp.n), Status.FAILED),
 }
 # the status the trace records for each: the backend's word, FAILED where it raised
-RECORDED = {"raises": "failed", "raises-value-error": "failed", "infeasible": "infeasible",
-            "max-iter-nan": "max_iter", "failed-with-x": "failed"}
+RECORDED = {
+    "raises": "failed",
+    "raises-value-error": "failed",
+    "infeasible": "infeasible",
+    "max-iter-nan": "max_iter",
+    "failed-with-x": "failed",
+}
 
 
 class Garbage(Backend):
@@ -787,23 +941,12 @@ def test_huge_finite_answer_is_clipped_to_the_box() -> None:
     np.testing.assert_array_equal(tr.dq, np.broadcast_to(sc.qdot_max, tr.dq.shape))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: backends/base.py timed_solve passes on whatever solve returns: a backend "
-    "returning None (not a Solution) crashes simulate._apply with AttributeError",
-)
 def test_backend_returning_none_falls_back() -> None:
     sc = scenario.load("paper-encounter", ["duration=0.01"])
     tr = simulate(sc, Garbage(lambda qp: None))
     assert (tr.fallback == RELAXED).all() and (tr.status.astype(str) == "failed").all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: harness.py step_success treats a NaN dual residual as 'backend reports no "
-    "duals' (np.where(isnan(dual), True, ...)): a backend with reports_duals = True that "
-    "returns NaN multipliers is counted a success",
-)
 def test_nan_multipliers_are_not_a_success() -> None:
     inner = make_backend("daqp")
 
@@ -828,19 +971,38 @@ def test_nan_multipliers_are_not_a_success() -> None:
 # ---------------------------------------------------------------------------------------------
 
 MAIN_STATUSES = {
-    "osqp": {"OSQP_SOLVED": Status.SOLVED, "OSQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
-             "OSQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
-             "OSQP_MAX_ITER_REACHED": Status.MAX_ITER, "OSQP_SOLVED_INACCURATE": Status.INACCURATE},
-    "clarabel": {"Solved": Status.SOLVED, "PrimalInfeasible": Status.INFEASIBLE,
-                 "DualInfeasible": Status.INFEASIBLE, "MaxIterations": Status.MAX_ITER,
-                 "AlmostSolved": Status.INACCURATE},
-    "proxqp": {"PROXQP_SOLVED": Status.SOLVED, "PROXQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
-               "PROXQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
-               "PROXQP_MAX_ITER_REACHED": Status.MAX_ITER},
-    "daqp": {1: Status.SOLVED, -1: Status.INFEASIBLE, -3: Status.INFEASIBLE,
-             -4: Status.MAX_ITER},  # DAQP_EXIT_OPTIMAL, _INFEASIBLE, _UNBOUNDED, _ITERLIMIT
-    "piqp": {"PIQP_SOLVED": Status.SOLVED, "PIQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
-             "PIQP_DUAL_INFEASIBLE": Status.INFEASIBLE, "PIQP_MAX_ITER_REACHED": Status.MAX_ITER},
+    "osqp": {
+        "OSQP_SOLVED": Status.SOLVED,
+        "OSQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+        "OSQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
+        "OSQP_MAX_ITER_REACHED": Status.MAX_ITER,
+        "OSQP_SOLVED_INACCURATE": Status.INACCURATE,
+    },
+    "clarabel": {
+        "Solved": Status.SOLVED,
+        "PrimalInfeasible": Status.INFEASIBLE,
+        "DualInfeasible": Status.INFEASIBLE,
+        "MaxIterations": Status.MAX_ITER,
+        "AlmostSolved": Status.INACCURATE,
+    },
+    "proxqp": {
+        "PROXQP_SOLVED": Status.SOLVED,
+        "PROXQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+        "PROXQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
+        "PROXQP_MAX_ITER_REACHED": Status.MAX_ITER,
+    },
+    "daqp": {
+        1: Status.SOLVED,
+        -1: Status.INFEASIBLE,
+        -3: Status.INFEASIBLE,
+        -4: Status.MAX_ITER,
+    },  # DAQP_EXIT_OPTIMAL, _INFEASIBLE, _UNBOUNDED, _ITERLIMIT
+    "piqp": {
+        "PIQP_SOLVED": Status.SOLVED,
+        "PIQP_PRIMAL_INFEASIBLE": Status.INFEASIBLE,
+        "PIQP_DUAL_INFEASIBLE": Status.INFEASIBLE,
+        "PIQP_MAX_ITER_REACHED": Status.MAX_ITER,
+    },
 }
 
 
@@ -917,4 +1079,3 @@ def test_every_backend_module_with_a_status_map_is_covered() -> None:
         if isinstance(table, dict) and all(isinstance(v, Status) for v in table.values()):
             with_map.add(info.name)
     assert with_map == set(MAIN_STATUSES) | {"quadprog"}
-

@@ -38,8 +38,16 @@ def timing_columns(columns) -> list[str]:
 
 
 def test_timing_columns_are_what_the_docstring_says() -> None:
-    cols = ["build_us_median", "solve_us_p95", "step_us_max", "solver_us_median",
-            "solve_us_sgm", "tracking_rms", "timing_valid", "steps"]
+    cols = [
+        "build_us_median",
+        "solve_us_p95",
+        "step_us_max",
+        "solver_us_median",
+        "solve_us_sgm",
+        "tracking_rms",
+        "timing_valid",
+        "steps",
+    ]
     assert timing_columns(cols) == cols[:5]
 
 
@@ -95,7 +103,8 @@ class _HalfWriter:
 
 
 @pytest.mark.parametrize(
-    "exc", [OSError(errno.ENOSPC, "No space left on device"), KeyboardInterrupt()],
+    "exc",
+    [OSError(errno.ENOSPC, "No space left on device"), KeyboardInterrupt()],
     ids=["disk-full", "interrupt"],
 )
 def test_failure_mid_write_keeps_the_old_file(tmp_path: Path, monkeypatch, exc) -> None:
@@ -122,12 +131,6 @@ def test_failure_mid_write_keeps_the_old_file(tmp_path: Path, monkeypatch, exc) 
     assert _listing(tmp_path) == ["summary.csv"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: outputs.py atomic_write keeps tempfile.mkstemp's mode 0600: every results "
-    "file (summary.csv, trace.csv, summary.json, ...) is unreadable to other users, unlike "
-    "the figures (0644 under umask 022) and unlike what open() would give",
-)
 def test_atomic_write_gives_the_mode_open_would(tmp_path: Path) -> None:
     old = os.umask(0o022)
     try:
@@ -186,8 +189,10 @@ def test_a_failed_write_mid_sweep_loses_no_finished_row(tmp_path: Path, monkeypa
 
     def flaky(path, data):
         calls.append(path)
-        if Path(path).name == "summary.csv" and len([c for c in calls
-                                                      if Path(c).name == "summary.csv"]) == 3:
+        if (
+            Path(path).name == "summary.csv"
+            and len([c for c in calls if Path(c).name == "summary.csv"]) == 3
+        ):
             raise OSError(errno.ENOSPC, "No space left on device")
         real(path, data)
 
@@ -205,7 +210,10 @@ def test_a_failed_write_mid_sweep_loses_no_finished_row(tmp_path: Path, monkeypa
 def _bench(sweep: Path, out: Path) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "-m", "scara_qp.cli", "bench", str(sweep), "--out", str(out), "--quick"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=out.parent,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=out.parent,
     )
 
 
@@ -235,7 +243,7 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_rows(tmp_path: Pa
     assert f"{TOTAL} runs of sweep resume" in stdout and "(0 failed runs)" in stdout
     progress = [x for x in stderr.splitlines() if x.startswith("[")]
     assert progress == [f"[{k}/{TOTAL}]" for k in range(done + 1, TOTAL + 1)]
-    after = pd.read_csv(out / "summary.csv")
+    after = read_results(out / "summary.csv")
     # the rows finished before the kill are kept as they were, timings included (the final
     # file is in the sweep's task order, the interrupted one in the order rows finished)
     key = after[KEY_COLUMNS].astype(str).agg("|".join, axis=1)
@@ -243,7 +251,8 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_rows(tmp_path: Pa
     kept = after[key.isin(done_keys)][before.columns]
     pd.testing.assert_frame_equal(
         kept.sort_values(KEY_COLUMNS).reset_index(drop=True),
-        before.sort_values(KEY_COLUMNS).reset_index(drop=True), check_exact=True,
+        before.sort_values(KEY_COLUMNS).reset_index(drop=True),
+        check_exact=True,
     )
 
     # 3. an uninterrupted sweep into another folder: the same rows, the same values
@@ -265,8 +274,9 @@ CORRUPT = {
     "empty-file": b"",
     "binary-then-header": b"\x00\x00\x00\xffPK\x03\x04" + GOOD_HEADER.encode(),
     "truncated-header": GOOD_HEADER[:20].encode() + b"\n",  # cut inside the key columns
-    "no-error-column": (",".join(KEY_COLUMNS) + "\n" + ",".join(GOOD_ROW.split(",")[:6])
-                        + "\n").encode(),
+    "no-error-column": (
+        ",".join(KEY_COLUMNS) + "\n" + ",".join(GOOD_ROW.split(",")[:6]) + "\n"
+    ).encode(),
     "empty-key-field": (GOOD_HEADER + "\n" + GOOD_ROW.replace(",daqp,", ",,") + "\n").encode(),
     "key-cut-short": (GOOD_HEADER + "\n" + GOOD_ROW + "\ng,paper-encounter,poi\n").encode(),
 }
@@ -298,7 +308,9 @@ def test_corrupted_results_file_through_a_subprocess(tmp_path: Path) -> None:
     (out / "summary.csv").write_bytes(CORRUPT["truncated-header"])
     proc = subprocess.run(
         [sys.executable, "-m", "scara_qp.cli", "bench", str(sweep), "--out", str(out), "--quick"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert proc.stderr.startswith(f"{PREFIX}{out / 'summary.csv'}: corrupted results table")
@@ -309,18 +321,15 @@ def test_corrupted_results_file_through_a_subprocess(tmp_path: Path) -> None:
 def test_read_results_raises_results_error_naming_the_file(tmp_path: Path) -> None:
     path = tmp_path / "summary.csv"
     path.write_bytes(CORRUPT["no-error-column"])
-    with pytest.raises(ResultsError, match=r"summary\.csv: corrupted results table \(no column "
-                       r"'error'\)"):
+    with pytest.raises(
+        ResultsError,
+        match=r"summary\.csv: corrupted results table \(no column "
+        r"'error'\)",
+    ):
         read_results(path)
     assert read_results(tmp_path / "absent.csv").empty
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: harness.py read_results accepts a row cut short after its key columns (pandas "
-    "fills the missing fields with NaN): the half row counts as finished, is never rerun, and "
-    "the file is rewritten with it",
-)
 def test_a_row_cut_short_after_its_keys_is_reported(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -339,12 +348,6 @@ def test_a_row_cut_short_after_its_keys_is_reported(
     assert path.read_text() == cut
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: harness.py read_results reads the error column of a resumed table as float "
-    "NaN, and cli.py / publish.py / report.py call df['error'].fillna(''): Pandas4Warning now, "
-    "a TypeError in pandas 4, so a resumed bench will crash",
-)
 def test_resumed_bench_raises_no_pandas_deprecation(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -396,9 +399,10 @@ def test_two_runs_of_a_sweep_give_identical_tables(tmp_path: Path) -> None:
     names = _listing(tmp_path / "a" / "runs")
     assert names == _listing(tmp_path / "b" / "runs") and len(names) == len(sweep.tasks)
     for name in names:
-        with np.load(tmp_path / "a" / "runs" / name) as x, np.load(
-            tmp_path / "b" / "runs" / name
-        ) as y:
+        with (
+            np.load(tmp_path / "a" / "runs" / name) as x,
+            np.load(tmp_path / "b" / "runs" / name) as y,
+        ):
             assert set(x.files) == set(y.files)
             for key in set(x.files) - {"solve_us"}:
                 np.testing.assert_array_equal(x[key], y[key], err_msg=f"{name}: {key}")

@@ -50,33 +50,47 @@ def failed(qp: QP, status: Status = Status.FAILED, iterations: int = 0) -> Solut
 
 @dataclass(frozen=True)
 class Option:
-    """A backend option: its type (float, int, bool or str), default and one-line doc."""
+    """A backend option: its type (float, int, bool or str), default, one-line doc, and for
+    numbers the smallest allowed value (`low`, inclusive) or `positive` (> 0)."""
 
     kind: type
     default: Any
     doc: str
+    low: float | None = None
+    positive: bool = False
 
     def parse(self, text: str, backend: str, key: str) -> Any:
+        def bad(what: str) -> BackendError:
+            return BackendError(f"{backend}: option {key} must be {what}, got {text!r}")
+
         if self.kind is bool:
             if text.lower() in ("true", "1", "yes"):
                 return True
             if text.lower() in ("false", "0", "no"):
                 return False
-            raise BackendError(f"{backend}: option {key} must be true or false, got {text!r}")
+            raise bad("true or false")
+        if self.kind is str:
+            return text
         try:
-            value = self.kind(float(text)) if self.kind is int else self.kind(text)
+            number = float(text)
         except ValueError:
-            raise BackendError(
-                f"{backend}: option {key} must be {self.kind.__name__}, got {text!r}"
-            ) from None
-        if self.kind in (int, float) and not np.isfinite(value):
-            raise BackendError(f"{backend}: option {key} must be finite, got {text!r}")
-        return value
+            raise bad("a number" if self.kind is float else "an integer") from None
+        if not np.isfinite(number):
+            raise bad("finite")
+        if self.kind is int and not number.is_integer():
+            raise bad("an integer")
+        if self.positive and number <= 0:
+            raise bad("> 0")
+        if self.low is not None and number < self.low:
+            raise bad(f">= {self.low:g}")
+        return int(number) if self.kind is int else number
 
 
 # The settings profiles of the harness: one accuracy knob that every backend translates.
 PROFILES = {"default": None, "high": 1e-9, "low": 1e-3}
-EPS = Option(float, None, "absolute and relative tolerance (None: the solver's default)")
+EPS = Option(
+    float, None, "absolute and relative tolerance (None: the solver's default)", positive=True
+)
 WARM = Option(bool, True, "warm start each step from the previous solution")
 
 
@@ -120,5 +134,7 @@ def timed_solve(backend: Backend, qp: QP) -> tuple[Solution, int]:
     try:
         sol = backend.solve(qp)
     except Exception:  # a solver that raises is data, not a crash: the simulator falls back
+        sol = failed(qp)
+    if not isinstance(sol, Solution):
         sol = failed(qp)
     return sol, time.perf_counter_ns() - start

@@ -58,7 +58,9 @@ class Clarabel(Backend):
     package = "clarabel"
     options = {
         "eps": EPS,
-        "max_iter": Option(int, 200, "interior-point iteration limit (Clarabel's default 200)"),
+        "max_iter": Option(
+            int, 200, "interior-point iteration limit (Clarabel's default 200)", low=1
+        ),
         "update": Option(
             bool, True, "keep the solver and update its data in place (False: rebuild each step)"
         ),

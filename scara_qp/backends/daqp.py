@@ -60,7 +60,7 @@ class DAQP(Backend):
     options = {
         "eps": EPS,
         "warm_start": WARM,
-        "max_iter": Option(int, None, "active-set iteration limit (None: DAQP's 10000)"),
+        "max_iter": Option(int, None, "active-set iteration limit (None: DAQP's 10000)", low=1),
     }
 
     def reset(self) -> None:

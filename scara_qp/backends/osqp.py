@@ -55,7 +55,7 @@ class OSQP(Backend):
     options = {
         "eps": EPS,
         "warm_start": WARM,
-        "max_iter": Option(int, 4000, "ADMM iteration limit (OSQP's default 4000)"),
+        "max_iter": Option(int, 4000, "ADMM iteration limit (OSQP's default 4000)", low=1),
         "polish": Option(bool, False, "polish the ADMM answer on its active set"),
         "adaptive_rho": Option(
             int,

@@ -49,7 +49,7 @@ class PIQP(Backend):
     options = {
         "eps": EPS,
         "sparse": Option(bool, False, "SparseSolver on all candidate rows (False: DenseSolver)"),
-        "max_iter": Option(int, 250, "interior-point iteration limit (PIQP's default 250)"),
+        "max_iter": Option(int, 250, "interior-point iteration limit (PIQP's default 250)", low=1),
     }
 
     def __init__(self, **options: Any) -> None:

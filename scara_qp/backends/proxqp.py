@@ -62,7 +62,7 @@ class ProxQP(Backend):
     options = {
         "eps": EPS,
         "warm_start": WARM,
-        "max_iter": Option(int, 10000, "outer iteration limit (ProxQP's default 10000)"),
+        "max_iter": Option(int, 10000, "outer iteration limit (ProxQP's default 10000)", low=1),
     }
 
     def __init__(self, **options: Any) -> None:

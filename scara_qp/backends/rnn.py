@@ -77,8 +77,8 @@ class RNN(_Network):
     name = "rnn"
     exact = False
     options = {
-        "k0": Option(float, 1e5, "network gain [1/s]: larger converges faster"),
-        "substeps": Option(int, 0, "substeps per control step (0: the stability rule)"),
+        "k0": Option(float, 1e5, "network gain [1/s]: larger converges faster", positive=True),
+        "substeps": Option(int, 0, "substeps per control step (0: the stability rule)", low=0),
         "compiled": COMPILED,
     }
 
@@ -105,8 +105,8 @@ class ConvergedRNN(_Network):
     exact = True
     options = {
         "eps": EPS,
-        "max_iter": Option(int, 200_000, "iteration limit"),
-        "check": Option(int, 10, "iterations between residual checks"),
+        "max_iter": Option(int, 200_000, "iteration limit", low=1),
+        "check": Option(int, 10, "iterations between residual checks", low=1),
         "warm_start": Option(bool, True, "start from the previous step's (x, lambda)"),
         "compiled": COMPILED,
     }

@@ -15,9 +15,13 @@ $(STAMP): pyproject.toml
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# results/ is made anew: every number in it comes from this commit (scara-qp bench alone resumes).
 bench: $(STAMP)
-	$(BIN)/scara-qp bench --out results
-	$(BIN)/python -m pytest bench -q --benchmark-only --benchmark-json=results/benchmarks.json
+	rm -rf results
+	$(BIN)/scara-qp bench --out results --workers 2
+	$(BIN)/python -m bench.speed --out results
+	$(BIN)/python -m pytest bench -q -p no:cacheprovider --benchmark-only \
+		--benchmark-json=results/benchmarks.json
 	$(BIN)/python -m bench.export results/benchmarks.json results/benchmarks.csv
 
 lint: $(STAMP)

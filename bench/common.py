@@ -18,17 +18,21 @@ from scara_qp.simulate import Trace, simulate
 # The two recorded sequences of target 2 and of the pytest-benchmark suite: (name, overrides).
 # paper-encounter's barrier rows appear from step ~900 and bind from ~1900: 3 s covers both.
 SMALL = ("paper-encounter", ("duration=3",))
-LARGE = ("grid-32", ("duration=0.4",))  # cull on (the default); ~110-160 rows, some active
+LARGE = ("grid-32", ("duration=0.4",))  # cull on (the default); ~40-50 rows, ~10 active
 RECORDER = "daqp"  # the backend whose closed loop makes the recorded sequences
-# The scaling study's backends (target 4).
-FAST = ("daqp", "osqp", "clarabel", "proxqp", "piqp", "piqp:sparse=true", "rnn")
-
-
-def make(spec: str):
-    """make_backend(spec), or the bench prototype of that name (bench.prototypes)."""
-    from .prototypes import PROTOTYPES
-
-    return PROTOTYPES[spec]() if spec in PROTOTYPES else make_backend(spec)
+# The scaling study's backends (target 4) and how each holds the QP: dense matrices of the
+# present rows, sparse matrices (a fixed pattern over the candidate rows), or neither (the rnn's
+# compiled kernel reads the row pieces).
+KIND = {
+    "daqp": "dense",
+    "proxqp": "dense",
+    "piqp": "dense",
+    "osqp": "sparse",
+    "clarabel": "sparse",
+    "piqp:sparse=true": "sparse",
+    "rnn": "matrix-free",
+}
+FAST = tuple(KIND)
 
 
 def replay_specs() -> list[str]:
@@ -75,7 +79,7 @@ class Replay:
 
 def replay(spec: str, qps: list[QP], dt: float, backend=None) -> Replay:
     """Solve qps in order with one fresh backend instance (start(dt) first)."""
-    b = make(spec) if backend is None else backend
+    b = make_backend(spec) if backend is None else backend
     b.start(dt)
     S = len(qps)
     wall, own = np.zeros(S, dtype=np.int64), np.full(S, np.nan)
@@ -87,19 +91,6 @@ def replay(spec: str, qps: list[QP], dt: float, backend=None) -> Replay:
             own[k] = sol.solver_time
         status[k], x[k] = sol.status.value, sol.x
     return Replay(spec, wall, own, status, x)
-
-
-def stats_us(ns: np.ndarray) -> dict[str, float]:
-    """median, p95, min, max [us] of wall times [ns]."""
-    us = np.asarray(ns, float) / 1e3
-    if not us.size:
-        return dict.fromkeys(("median", "p95", "min", "max"), float("nan"))
-    return {
-        "median": float(np.median(us)),
-        "p95": float(np.percentile(us, 95)),
-        "min": float(us.min()),
-        "max": float(us.max()),
-    }
 
 
 def per_call_ns(fn, args_list: list[tuple], repeat: int = 1) -> np.ndarray:

@@ -270,7 +270,7 @@ _NONNEG = st.floats(0.0, 1e6, allow_nan=False)
 @given(
     name=_TEXT,
     description=_TEXT,
-    dt=_POS,
+    dt=st.floats(1e-6, 10.0, allow_nan=False),  # the base's duration is 10 s: at least a step
     d0=_POS,
     gain=_POS,
     link_radius=_NONNEG,

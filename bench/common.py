@@ -1,8 +1,9 @@
 """Shared pieces of the speed benchmarks: the scenarios and backends they use, recording a
-closed-loop QP sequence once, replaying it through a backend, and summary statistics."""
+closed-loop QP sequence once, replaying it through a backend, and timing helpers."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from functools import cache
@@ -20,9 +21,9 @@ from scara_qp.simulate import Trace, simulate
 SMALL = ("paper-encounter", ("duration=3",))
 LARGE = ("grid-32", ("duration=0.4",))  # cull on (the default); ~40-50 rows, ~10 active
 RECORDER = "daqp"  # the backend whose closed loop makes the recorded sequences
-# The scaling study's backends (target 4) and how each holds the QP: dense matrices of the
-# present rows, sparse matrices (a fixed pattern over the candidate rows), or neither (the rnn's
-# compiled kernel reads the row pieces).
+# The scaling study's backends (target 4) and the linear algebra each runs on: dense matrices
+# (daqp and piqp of the present rows, proxqp of every candidate row), sparse ones (a fixed
+# pattern over the candidate rows), or none (the rnn's compiled kernel reads the row pieces).
 KIND = {
     "daqp": "dense",
     "proxqp": "dense",
@@ -46,23 +47,16 @@ def load(name: str, overrides: tuple[str, ...] = ()) -> Scenario:
     return scenario.load(name, list(overrides))
 
 
-@dataclass(frozen=True)
-class Recording:
-    """A closed-loop run and its QP sequence."""
-
-    scenario: Scenario
-    trace: Trace
-
-    @property
-    def qps(self) -> list[QP]:
-        return self.trace.qps
-
-
 @cache
-def record(name: str, overrides: tuple[str, ...] = (), backend: str = RECORDER) -> Recording:
-    """Simulate once with `backend`, keeping every step's QP (cached per process)."""
-    sc = load(name, overrides)
-    return Recording(sc, simulate(sc, make_backend(backend), keep_qps=True))
+def record(name: str, overrides: tuple[str, ...] = ()) -> Trace:
+    """Simulate once with RECORDER, keeping every step's QP (cached per process)."""
+    return simulate(load(name, overrides), make_backend(RECORDER), keep_qps=True)
+
+
+def fresh(qp: QP) -> QP:
+    """A copy of qp without the dense H and G an earlier solve cached on it (QP.H and QP.G are
+    cached properties): a replayed QP then costs a backend what a new step's QP does."""
+    return dataclasses.replace(qp)
 
 
 @dataclass(frozen=True)
@@ -70,27 +64,26 @@ class Replay:
     """One backend's pass over a QP sequence, in order (warm starts included).
     wall_ns (S,) timed_solve's wall time; own_s (S,) the solver's own time [s] (nan if none)."""
 
-    spec: str
     wall_ns: np.ndarray
     own_s: np.ndarray
     status: np.ndarray
     x: np.ndarray
 
 
-def replay(spec: str, qps: list[QP], dt: float, backend=None) -> Replay:
-    """Solve qps in order with one fresh backend instance (start(dt) first)."""
-    b = make_backend(spec) if backend is None else backend
+def replay(spec: str, qps: list[QP], dt: float) -> Replay:
+    """Solve fresh copies of qps in order with one new backend instance (start(dt) first)."""
+    b = make_backend(spec)
     b.start(dt)
     S = len(qps)
     wall, own = np.zeros(S, dtype=np.int64), np.full(S, np.nan)
     status = np.empty(S, dtype=object)
     x = np.zeros((S, qps[0].n)) if S else np.zeros((0, 0))
     for k, qp in enumerate(qps):
-        sol, wall[k] = timed_solve(b, qp)
+        sol, wall[k] = timed_solve(b, fresh(qp))
         if sol.solver_time is not None:
             own[k] = sol.solver_time
         status[k], x[k] = sol.status.value, sol.x
-    return Replay(spec, wall, own, status, x)
+    return Replay(wall, own, status, x)
 
 
 def per_call_ns(fn, args_list: list[tuple], repeat: int = 1) -> np.ndarray:
@@ -105,6 +98,14 @@ def per_call_ns(fn, args_list: list[tuple], repeat: int = 1) -> np.ndarray:
             out[k] = clock() - t0
             k += 1
     return out
+
+
+def med_us(ns) -> float:
+    return float(np.median(np.asarray(ns, float))) / 1e3
+
+
+def p95_us(ns) -> float:
+    return float(np.percentile(np.asarray(ns, float), 95)) / 1e3
 
 
 def log_slope(n: np.ndarray, t: np.ndarray) -> float:

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 
 import pytest
 
-from bench.common import LARGE, SMALL, Recording, record
+from bench.common import LARGE, SMALL, fresh, record
 from scara_qp.problem import QP
+from scara_qp.simulate import Trace
 
 WINDOWS = {"N=3": (SMALL, slice(1500, 2500)), "N=32": (LARGE, slice(0, 100))}
 SIZES = tuple(WINDOWS)
@@ -23,22 +24,25 @@ class Window:
     """A window of a recorded run: its QPs and the states (q, t) they were built at."""
 
     label: str
-    recording: Recording
+    trace: Trace
     qps: list[QP]
     states: list[tuple]
 
     @property
     def dt(self) -> float:
-        return self.recording.scenario.dt
+        return self.trace.scenario.dt
+
+    def fresh_qps(self, qps: list[QP] | None = None) -> list[QP]:
+        """Copies of the window's QPs (or of `qps`) without cached dense matrices."""
+        return [fresh(qp) for qp in (self.qps if qps is None else qps)]
 
 
 @pytest.fixture(scope="session")
 def windows() -> dict[str, Window]:
     out = {}
     for label, ((name, overrides), window) in WINDOWS.items():
-        rec = record(name, overrides)
-        tr = rec.trace
+        tr = record(name, overrides)
         steps = range(tr.n_steps)[window]
         states = [(tr.q[k], float(tr.t[k])) for k in steps]
-        out[label] = Window(label, rec, rec.qps[window], states)
+        out[label] = Window(label, tr, tr.qps[window], states)
     return out

@@ -14,9 +14,9 @@ LOOP_STATES = {"N=3": 1000, "N=32": 5}  # the loop builder takes ~20 ms a call a
 @pytest.mark.parametrize("size", SIZES)
 def test_builder(benchmark, windows, size):
     w = windows[size]
-    builder = Builder(w.recording.scenario)
+    builder = Builder(w.trace.scenario)
     benchmark.group = f"build {size} (per round; per state: items)"
-    benchmark.extra_info.update(items=len(w.states), cull=w.recording.scenario.cull)
+    benchmark.extra_info.update(items=len(w.states), cull=w.trace.scenario.cull)
 
     def run():
         for q, t in w.states:
@@ -28,7 +28,7 @@ def test_builder(benchmark, windows, size):
 @pytest.mark.parametrize("size", SIZES)
 def test_loop_builder(benchmark, windows, size):
     w = windows[size]
-    sc = w.recording.scenario
+    sc = w.trace.scenario
     states = w.states[: LOOP_STATES[size]]
     benchmark.group = f"build {size} (per round; per state: items)"
     benchmark.extra_info.update(items=len(states), cull=False)

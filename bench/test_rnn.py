@@ -13,16 +13,16 @@ SPECS = {"rnn": 10, "rnn:compiled=false": 3}  # spec: rounds
 @pytest.mark.parametrize("spec", SPECS)
 def test_rnn_sequence(benchmark, windows, spec):
     w = windows["N=3"]
-    qps = w.recording.qps[1800:2100]
+    qps = w.trace.qps[1800:2100]
     benchmark.group = f"rnn N=3: {len(qps)} recorded QPs per round"
     benchmark.extra_info.update(items=len(qps), backend=spec)
 
     def setup():
         backend = make_backend(spec)
         backend.start(w.dt)
-        return (backend,), {}
+        return (backend, w.fresh_qps(qps)), {}
 
-    def run(backend):
+    def run(backend, qps):
         return [backend.solve(qp) for qp in qps]
 
     benchmark.pedantic(run, setup=setup, rounds=SPECS[spec], warmup_rounds=1)

@@ -233,7 +233,7 @@ def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
     R = pairs.shape[0] * (feat.shape[0] if code != 1 else 1)
     vals, cols, h = np.empty((R, 4)), np.empty((R, 4), dtype=np.int64), np.empty(R)
     meta = np.empty((5, R), dtype=np.int64)  # robot_i, robot_j, feature_i, feature_j, row_id
-    m = _rows(code, P, J, pairs, feat, D, k1, table[:, 12:14], cull, vals, cols, h, meta)
+    m = _rows(code, P, J, pairs, feat, (D, k1, table[:, 12:14], cull), (vals, cols, h, meta))
     return P, J, H, f, vals, cols, h, meta, m
 
 
@@ -265,9 +265,12 @@ def _objective(P, J, r_d, rdot_d, C0, eps, H, f):
 
 
 @njit
-def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, D, k1, qmax, cull, vals, cols, h, meta, m):
+def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, limits, out, m):
     """Write row m (a_i = -d^T J_a, a_j = d^T J_b, h = k1 (|d|^2 - D^2) / 2) unless culled:
-    a row whose box-maximal left side is <= h never binds. Returns the next free row."""
+    a row whose box-maximal left side is <= h never binds. limits = (D, k1, qmax, cull);
+    out = (vals, cols, h, meta). Returns the next free row."""
+    D, k1, qmax, cull = limits
+    vals, cols, h, meta = out
     ai0 = -(d0 * Ja[0, 0] + d1 * Ja[1, 0])
     ai1 = -(d0 * Ja[0, 1] + d1 * Ja[1, 1])
     aj0 = d0 * Jb[0, 0] + d1 * Jb[1, 0]
@@ -284,84 +287,36 @@ def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, D, k1, qmax, cull, vals, cols, h, m
 
 
 @njit
-def _rows(code, P, J, pairs, feat, D, k1, qmax, cull, vals, cols, h, meta):
+def _rows(code, P, J, pairs, feat, limits, out):
     """Evaluate every candidate row (code 0 points, 1 closest, 2 capsules); returns m."""
     m = 0
     Ja, Jb = np.empty((2, 2)), np.empty((2, 2))
     for p in range(pairs.shape[0]):
         i, j = pairs[p, 0], pairs[p, 1]
-        if code == 2:
+        if code == 2:  # capsules: closest points of the link pair, parameters held fixed
             for k in range(feat.shape[0]):
-                la, lb = feat[k, 0], feat[k, 1]
+                a, b = feat[k, 0], feat[k, 1]
                 s, t = closest_params(
-                    P[i, la, 0],
-                    P[i, la, 1],
-                    P[i, la + 1, 0],
-                    P[i, la + 1, 1],
-                    P[j, lb, 0],
-                    P[j, lb, 1],
-                    P[j, lb + 1, 0],
-                    P[j, lb + 1, 1],
-                )
-                d = (1 - s) * P[i, la] + s * P[i, la + 1] - (1 - t) * P[j, lb] - t * P[j, lb + 1]
-                Ja[:, :] = (1 - s) * J[i, la] + s * J[i, la + 1]
-                Jb[:, :] = (1 - t) * J[j, lb] + t * J[j, lb + 1]
-                m = _emit(
-                    d[0],
-                    d[1],
-                    Ja,
-                    Jb,
-                    i,
-                    j,
-                    la,
-                    lb,
-                    4 * p + k,
-                    D,
-                    k1,
-                    qmax,
-                    cull,
-                    vals,
-                    cols,
-                    h,
-                    meta,
-                    m,
-                )
-        elif code == 0:
-            for k in range(feat.shape[0]):
-                a, b = feat[k, 0], feat[k, 1]
-                d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
-                m = _emit(
-                    d0,
-                    d1,
-                    J[i, a],
-                    J[j, b],
-                    i,
-                    j,
-                    a,
-                    b,
-                    8 * p + k,
-                    D,
-                    k1,
-                    qmax,
-                    cull,
-                    vals,
-                    cols,
-                    h,
-                    meta,
-                    m,
-                )
-        else:
-            best, kb = np.inf, 0
-            for k in range(feat.shape[0]):
-                a, b = feat[k, 0], feat[k, 1]
-                d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
-                if d0 * d0 + d1 * d1 < best:
-                    best, kb = d0 * d0 + d1 * d1, k
+                    P[i, a, 0], P[i, a, 1], P[i, a + 1, 0], P[i, a + 1, 1],
+                    P[j, b, 0], P[j, b, 1], P[j, b + 1, 0], P[j, b + 1, 1],
+                )  # fmt: skip
+                d = (1 - s) * P[i, a] + s * P[i, a + 1] - (1 - t) * P[j, b] - t * P[j, b + 1]
+                Ja[:, :] = (1 - s) * J[i, a] + s * J[i, a + 1]
+                Jb[:, :] = (1 - t) * J[j, b] + t * J[j, b + 1]
+                m = _emit(d[0], d[1], Ja, Jb, i, j, a, b, 4 * p + k, limits, out, m)
+            continue
+        best, kb = np.inf, 0
+        for k in range(feat.shape[0]):
+            a, b = feat[k, 0], feat[k, 1]
+            d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
+            if code == 0:  # points: every critical-point pair
+                m = _emit(d0, d1, J[i, a], J[j, b], i, j, a, b, 8 * p + k, limits, out, m)
+            elif d0 * d0 + d1 * d1 < best:  # closest: remember the nearest pair
+                best, kb = d0 * d0 + d1 * d1, k
+        if code == 1:
             a, b = feat[kb, 0], feat[kb, 1]
             d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
-            m = _emit(
-                d0, d1, J[i, a], J[j, b], i, j, a, b, p, D, k1, qmax, cull, vals, cols, h, meta, m
-            )
+            m = _emit(d0, d1, J[i, a], J[j, b], i, j, a, b, p, limits, out, m)
     return m
 
 

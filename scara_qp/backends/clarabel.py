@@ -66,10 +66,6 @@ class Clarabel(Backend):
         ),
     }
 
-    def __init__(self, **options: Any) -> None:
-        super().__init__(**options)
-        self.reset()
-
     def reset(self) -> None:
         self._solver: Any = None
         self._candidates: np.ndarray | None = None

@@ -52,10 +52,6 @@ class PIQP(Backend):
         "max_iter": Option(int, 250, "interior-point iteration limit (PIQP's default 250)", low=1),
     }
 
-    def __init__(self, **options: Any) -> None:
-        super().__init__(**options)
-        self.reset()
-
     def reset(self) -> None:
         self._solver: Any = None
         self._candidates: np.ndarray | None = None

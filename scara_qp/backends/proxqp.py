@@ -65,10 +65,6 @@ class ProxQP(Backend):
         "max_iter": Option(int, 10000, "outer iteration limit (ProxQP's default 10000)", low=1),
     }
 
-    def __init__(self, **options: Any) -> None:
-        super().__init__(**options)
-        self.reset()
-
     def reset(self) -> None:
         self._solver: Any = None
         self._candidates: np.ndarray | None = None

@@ -12,8 +12,6 @@ time (solver_time None).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from ..problem import QP
@@ -35,10 +33,6 @@ class Quadprog(Backend):
     name = "quadprog"
     package = "quadprog"
     options = {}
-
-    def __init__(self, **options: Any) -> None:
-        super().__init__(**options)
-        self.reset()
 
     def reset(self) -> None:
         self._candidates: np.ndarray | None = None

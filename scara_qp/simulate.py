@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -124,11 +125,8 @@ def simulate(
         if res is not None:
             rec["primal"][k] = res.primal
             # nan means "no duals reported"; a backend that reports non-finite ones gets inf
-            rec["dual"][k], rec["gap"][k] = (
-                (np.nan_to_num(res.dual, nan=np.inf), np.nan_to_num(res.gap, nan=np.inf))
-                if duals
-                else (np.nan, np.nan)
-            )
+            for key, value in (("dual", res.dual), ("gap", res.gap)):
+                rec[key][k] = (np.inf if math.isnan(value) else value) if duals else np.nan
         else:
             rec["primal"][k] = rec["dual"][k] = rec["gap"][k] = np.nan
         rec["opt_error"][k] = (

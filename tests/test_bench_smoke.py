@@ -192,9 +192,9 @@ def test_default_sweep_task_list() -> None:
         if name == "rnn" and t.scenario == "paper-free" and t.profile == "default":
             k0.add(float(opts.get("k0", default_k0)))
     assert {1e3, 1e4, 1e5} <= k0
-    for scen in ("paper-free", "paper-encounter"):
-        profiles = {t.profile for t in tasks if (t.scenario, t.model) == (scen, "points")}
-        assert profiles == {"default", "high", "low"}, scen
+    # the settings profiles run where the barrier binds: paper-encounter, points model
+    profiles = {t.profile for t in tasks if (t.scenario, t.model) == ("paper-encounter", "points")}
+    assert profiles == {"default", "high", "low"}
     assert {t.repeat for t in tasks} == set(range(sweep.repeats)) and sweep.repeats >= 2
     assert len({t.key for t in tasks}) == len(tasks)
     assert math.isfinite(sweep.quick_duration) and sweep.quick_duration > 0

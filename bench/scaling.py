@@ -17,10 +17,11 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
+from scara_qp.backends import make_backend
 from scara_qp.problem import Builder
 from scara_qp.simulate import simulate
 
-from .common import FAST, load, log_slope, make
+from .common import FAST, KIND, load, log_slope
 
 FAMILIES = ("line", "grid")
 SIZES = (2, 4, 8, 16, 32, 64, 128)
@@ -30,6 +31,8 @@ COLUMNS = [
     "family",
     "scenario",
     "backend",
+    "kind",
+    "exact",
     "n_robots",
     "steps",
     "step_us_median",
@@ -51,14 +54,14 @@ def one_run(family: str, n: int, spec: str, steps: int, warmup: int) -> dict:
     name = f"{family}-{n}"
     sc = load(name, (f"duration={steps * 0.001:g}",))
     start = time.perf_counter()
-    tr = simulate(sc, make(spec))
+    tr = simulate(sc, make_backend(spec))
     run_s = time.perf_counter() - start
     keep = slice(min(warmup, tr.n_steps - 1), None)
     step, own = tr.step_ns[keep] / 1e3, tr.solver_time[keep]
     return {
         "family": family,
         "scenario": name,
-        "backend": spec,
+        **describe(spec),
         "n_robots": n,
         "steps": tr.n_steps,
         "step_us_median": float(np.median(step)),
@@ -83,14 +86,20 @@ def probe_s(family: str, n: int, spec: str, steps: int) -> float:
     """Predicted wall time [s] of a `steps`-step run from a PROBE-step one (setup included)."""
     sc = load(f"{family}-{n}", (f"duration={steps * 0.001:g}",))
     start = time.perf_counter()
-    simulate(sc, make(spec), steps=PROBE)
+    simulate(sc, make_backend(spec), steps=PROBE)
     return (time.perf_counter() - start) / PROBE * steps
 
 
 def skipped_row(family: str, n: int, spec: str, reason: str) -> dict:
     row = dict.fromkeys(COLUMNS, np.nan)
-    row.update(family=family, scenario=f"{family}-{n}", backend=spec, n_robots=n, skipped=reason)
-    return row
+    row.update(family=family, scenario=f"{family}-{n}", n_robots=n, skipped=reason)
+    return row | describe(spec)
+
+
+def describe(spec: str) -> dict:
+    """backend, kind (KIND: dense, sparse, matrix-free) and whether it solves the QP exactly
+    (to its tolerance; the rnn in tracking mode does not)."""
+    return {"backend": spec, "kind": KIND.get(spec, ""), "exact": bool(make_backend(spec).exact)}
 
 
 def run(
@@ -165,16 +174,8 @@ def slopes(table: pd.DataFrame, n_from: int = SLOPE_FROM) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def winners(table: pd.DataFrame, exact_only: bool = False, exclude=()) -> pd.DataFrame:
-    """The backend with the smallest median step time at each (family, N), leaving out the
-    backends in `exclude` (and, with exact_only, those that do not solve the QP exactly)."""
-    t = table[table["step_us_median"].notna() & ~table["backend"].isin(list(exclude))]
-    if exact_only:
-        t = t[t["backend"].map(is_exact)]
+def winners(table: pd.DataFrame) -> pd.DataFrame:
+    """The backend with the smallest median step time at each (family, N) of the table."""
+    t = table[table["step_us_median"].notna()]
     idx = t.groupby(["family", "n_robots"])["step_us_median"].idxmin()
     return t.loc[idx, ["family", "n_robots", "backend", "step_us_median"]].reset_index(drop=True)
-
-
-def is_exact(spec: str) -> bool:
-    """Whether the backend solves the QP to its tolerance (the rnn in tracking mode does not)."""
-    return bool(type(make(spec)).exact)

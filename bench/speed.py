@@ -19,24 +19,25 @@ import math
 import os
 import platform
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
+from scara_qp.environment import cpu_model
 from scara_qp.outputs import atomic_write, versions
 
 from . import scaling
-from .common import FAST
-from .prototypes import DAQPPresentRows
 from .report import report, verdict
 from .targets import START, TARGETS, log, overhead_target, rnn_target, step_target
 
 
 def machine() -> dict:
     return {
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
         "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpus": os.cpu_count(),
         "python": platform.python_version(),
         "load_average_start": list(os.getloadavg()),
         "versions": versions(),
@@ -44,10 +45,7 @@ def machine() -> dict:
 
 
 def scaling_target(steps: int, cap_s: float, budget_s: float, out: Path, sizes) -> dict:
-    specs = (*FAST, DAQPPresentRows.name)
-    table = scaling.run(
-        specs=specs, steps=steps, cap_s=cap_s, budget_s=budget_s, sizes=sizes, progress=log
-    )
+    table = scaling.run(steps=steps, cap_s=cap_s, budget_s=budget_s, sizes=sizes, progress=log)
     atomic_write(out / "scaling.csv", table.to_csv(index=False))
     from scara_qp.plots import scaling as plot_scaling
 
@@ -58,40 +56,33 @@ def scaling_target(steps: int, cap_s: float, budget_s: float, out: Path, sizes) 
         if len(part):
             plot_scaling(part, out / "figures" / name)
     slopes = scaling.slopes(table)
-    proto = [DAQPPresentRows.name]
-    win = scaling.winners(table, exclude=proto)
-    win_exact = scaling.winners(table, exact_only=True, exclude=proto)
+    pick = {
+        "all": table,
+        "exact": table[table["exact"] == True],  # noqa: E712 (NaN in skipped rows)
+        "dense": table[table["kind"] == "dense"],
+        "sparse": table[table["kind"] == "sparse"],
+    }
+    winners = {k: scaling.winners(t) for k, t in pick.items()}
     headline = []
     for family in table["family"].unique():
         h = {"family": family}
-        for key, w in (("", win), ("exact_", win_exact)):
+        for key in ("all", "exact"):
+            w = winners[key]
             at = w[(w["family"] == family) & (w["n_robots"] == 64)]
-            if len(at):
-                spec = at["backend"].iloc[0]
-                s = slopes[(slopes["family"] == family) & (slopes["backend"] == spec)]
-                h |= {
-                    f"{key}backend": spec,
-                    f"{key}step_us": float(at["step_us_median"].iloc[0]),
-                    f"{key}slope": float(s["slope"].iloc[0]),
-                }
-            else:
-                h |= {f"{key}backend": None, f"{key}step_us": None, f"{key}slope": None}
-        at = table[(table["family"] == family) & (table["n_robots"] == 64)]
-        at = at[at["backend"] == DAQPPresentRows.name]
-        s = slopes[(slopes["family"] == family) & (slopes["backend"] == DAQPPresentRows.name)]
-        h["prototype"] = {
-            "backend": DAQPPresentRows.name,
-            "step_us": float(at["step_us_median"].iloc[0]) if len(at) else None,
-            "slope": float(s["slope"].iloc[0]) if len(s) else None,
-        }
+            spec = at["backend"].iloc[0] if len(at) else None
+            s = slopes[(slopes["family"] == family) & (slopes["backend"] == spec)]
+            h[key] = {
+                "backend": spec,
+                "step_us": float(at["step_us_median"].iloc[0]) if len(at) else None,
+                "slope": float(s["slope"].iloc[0]) if len(s) else None,
+            }
         headline.append(h)
     return {
         "steps": steps,
         "warmup": scaling.WARMUP,
         "table": table.replace({np.nan: None}).to_dict(orient="records"),
         "slopes": slopes.replace({np.nan: None}).to_dict(orient="records"),
-        "winners": win.to_dict(orient="records"),
-        "winners_exact": win_exact.to_dict(orient="records"),
+        "winners": {k: w.to_dict(orient="records") for k, w in winners.items()},
         "headline": headline,
     }
 

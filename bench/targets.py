@@ -7,6 +7,9 @@
    closed-loop QP sequence replayed in order (N = 3 and N = 32), and where the time goes;
 3. rnn: the compiled kernel against the numpy substep loop (time, per-step output, trajectory).
 Each returns a dict of plain numbers (speed.json); times are medians [us] unless named otherwise.
+
+The breakdowns reach into package internals (private names) only inside `piece`: one whose
+internals moved is reported as a missing number (None) with the error as its note.
 """
 
 from __future__ import annotations
@@ -21,13 +24,25 @@ from pathlib import Path
 import numpy as np
 
 from scara_qp.backends import make_backend, timed_solve
-from scara_qp.backends.rnn_kernel import HAVE_NUMBA, step_bound, substeps_numpy
+from scara_qp.clearance import metric_pairs, min_distances
+from scara_qp.kkt import residuals, violation_and_active
 from scara_qp.problem import Builder
 from scara_qp.simulate import simulate
 
 from .baselines import loop_build, naive_run
-from .common import LARGE, RECORDER, SMALL, load, make, per_call_ns, record, replay, replay_specs
-from .prototypes import DAQPPresentRows
+from .common import (
+    LARGE,
+    RECORDER,
+    SMALL,
+    fresh,
+    load,
+    med_us,
+    p95_us,
+    per_call_ns,
+    record,
+    replay,
+    replay_specs,
+)
 
 TARGETS = {
     "step_vs_naive": 10.0,  # naive step / package step >=
@@ -38,8 +53,10 @@ TARGETS = {
     "rnn_trajectory": 1e-6,  # closed-loop trajectory difference <=
     "n64_step_ms": 2.0,  # fastest backend's step at N = 64 <
     "slope": 1.3,  # its log-log slope of step time against N, 16..128 <
+    "wall_over_own": 2.0,  # a backend's wall / own time above this gets a profile
 }
 USABLE = ("solved", "inaccurate", "tracking")
+DAQP_INF = 1e30  # DAQP's infinity (scara_qp.backends.daqp.DAQP_INF)
 START = time.perf_counter()
 
 
@@ -47,12 +64,17 @@ def log(msg: str) -> None:
     print(f"[{time.perf_counter() - START:6.1f} s] {msg}", flush=True)
 
 
-def med_us(ns) -> float:
-    return float(np.median(np.asarray(ns, float))) / 1e3
-
-
-def p95_us(ns) -> float:
-    return float(np.percentile(np.asarray(ns, float), 95)) / 1e3
+def piece(out: dict, name: str, fn, args_list: list, resolve: bool = False) -> None:
+    """out[name] = median [us] of fn(*args) over args_list, after a warm pass over the first 20
+    (resolve: fn() gives the function, for one made of package internals). None, with
+    out["notes"][name] the error, when it fails: the internals it uses moved."""
+    try:
+        fn = fn() if resolve else fn
+        per_call_ns(fn, args_list[:20])
+        out[name] = med_us(per_call_ns(fn, args_list))
+    except Exception as error:
+        out[name] = None
+        out.setdefault("notes", {})[name] = f"not measured: {error!r}"
 
 
 # ---- target 1: whole step and builder at N = 3 -------------------------------------------
@@ -66,31 +88,30 @@ def step_target(rounds: int, warmup: int = 100) -> dict:
     keys = ("package", "package_cull_off", "naive")
     step = {k: [] for k in keys}
     wall = {k: [] for k in keys}
-    build, solve, rest, own = [], [], [], []
+    build, solve, own = [], [], []
+    s = slice(warmup, None)
     for r in range(rounds):
         for key, scen in (("package", sc), ("package_cull_off", sc_off)):
             t0 = time.perf_counter()
             tr = simulate(scen, make_backend("daqp"))
             wall[key].append((time.perf_counter() - t0) / tr.n_steps * 1e6)
-            step[key].append(tr.step_ns[warmup:])
+            step[key].append(tr.step_ns[s])
             if key == "package":
                 ref = tr
-                s = slice(warmup, None)
                 build.append(tr.build_ns[s])
                 solve.append(tr.solve_ns[s])
-                rest.append(tr.step_ns[s] - tr.build_ns[s] - tr.solve_ns[s])
                 own.append(tr.solver_time[s])
         t0 = time.perf_counter()
         nv = naive_run(sc)
         wall["naive"].append((time.perf_counter() - t0) / sc.n_steps * 1e6)
-        step["naive"].append(nv.step_ns[warmup:])
+        step["naive"].append(nv.step_ns[s])
         log(
             f"  round {r + 1}/{rounds}: package {med_us(step['package'][-1]):.1f} us, "
             f"cull off {med_us(step['package_cull_off'][-1]):.1f} us, "
             f"naive {med_us(step['naive'][-1]):.1f} us per step (medians)"
         )
     pooled = {k: np.concatenate(v) for k, v in step.items()}
-    own_all = np.concatenate(own)
+    build, solve = np.concatenate(build), np.concatenate(solve)
     out: dict = {
         "scenario": f"{SMALL[0]} ({', '.join(SMALL[1])}), {sc.n_steps} steps, warm-up {warmup}",
         "rounds": rounds,
@@ -98,10 +119,10 @@ def step_target(rounds: int, warmup: int = 100) -> dict:
         "step_us_round_medians": {k: [med_us(x) for x in v] for k, v in step.items()},
         "simulate_wall_us_per_step": {k: float(np.median(v)) for k, v in wall.items()},
         "package_breakdown_us": {
-            "build": med_us(np.concatenate(build)),
-            "solve_wall": med_us(np.concatenate(solve)),
-            "daqp_own": float(np.nanmedian(own_all) * 1e6),
-            "apply_euler_log_distances": med_us(np.concatenate(rest)),
+            "build": med_us(build),
+            "solve_wall": med_us(solve),
+            "daqp_own": float(np.nanmedian(np.concatenate(own)) * 1e6),
+            "apply_euler_log_distances": med_us(pooled["package"] - build - solve),
         },
         "rows_mean": float(ref.rows.mean()),
         "rows_cull_off": int(Builder(sc_off).n_candidates),
@@ -109,15 +130,11 @@ def step_target(rounds: int, warmup: int = 100) -> dict:
         "trajectory_max_abs_diff_dq": float(np.abs(nv.dq - ref.dq).max()),
     }
     med = {k: v["median"] for k, v in out["step_us"].items()}
+    rm = out["step_us_round_medians"]
     out["ratio_naive_over_package"] = med["naive"] / med["package"]
     out["ratio_naive_over_package_cull_off"] = med["naive"] / med["package_cull_off"]
     out["ratio_naive_over_package_round_min"] = min(
-        n / p
-        for n, p in zip(
-            out["step_us_round_medians"]["naive"],
-            out["step_us_round_medians"]["package"],
-            strict=True,
-        )
+        n / p for n, p in zip(rm["naive"], rm["package"], strict=True)
     )
     out["anatomy_us"] = step_anatomy(ref)
     out["builder"] = builder_target(ref, rounds)
@@ -125,111 +142,104 @@ def step_target(rounds: int, warmup: int = 100) -> dict:
     return out
 
 
-def _piece(out: dict, name: str, fn, args_list: list, repeat: int = 2) -> None:
-    """out[name] = median [us] of fn(*args) over args_list (None, and the error, if it fails:
-    the package internals it reaches into have moved)."""
-    try:
-        per_call_ns(fn, args_list[:20])
-        out[name] = med_us(per_call_ns(fn, args_list, repeat=repeat))
-    except Exception as error:
-        out[name] = None
-        out[f"{name}_error"] = repr(error)
-
-
 def daqp_pieces(qps: list, dt: float) -> dict:
-    """The package's DAQP backend taken apart on a QP sequence (after a warm pass along it):
-    the whole timed solve, the scatter into its candidate-sized buffers, Model.update (DAQP's
-    LDP transform of every candidate row, which DAQP's own timer leaves out) and Model.solve."""
-    out: dict = {}
+    """The package's DAQP backend taken apart on fresh copies of a QP sequence (as a closed
+    loop hands them over): the whole timed solve, the dense H and G it asks the QP for (QP's
+    scatter kernels), the bound vectors, daqp.solve warm started as the backend does (the
+    previous answer's multipliers mapped by row id), DAQP's own time, and the rest."""
+    import daqp
+
     be = make_backend("daqp")
     be.start(dt)
-    for qp in qps:
-        be.solve(qp)
-    solves = [(qp,) for qp in qps]
-    _piece(out, "daqp solve (timed_solve)", partial(timed_solve, be), solves, repeat=1)
-    try:
-        upd = partial(be._model.update, H=be._H, A=be._A, bupper=be._bu, blower=be._bl)
-        _piece(out, "  DAQP._fill (scatter into buffers)", be._fill, solves, repeat=1)
-        _piece(out, "  daqp Model.update", lambda qp: upd(f=qp.f), solves, repeat=1)
-        _piece(out, "  daqp Model.solve", be._model.solve, [()] * len(solves), repeat=1)
-    except AttributeError as error:
-        out["internals_error"] = repr(error)
+    sols = [timed_solve(be, fresh(qp))[0] for qp in qps]
+    be = make_backend("daqp")
+    be.start(dt)
+    total, dense, bounds, call = (
+        "daqp backend solve (timed_solve)",
+        "  QP.H + QP.G (dense, scatter kernels)",
+        "  bound vectors (concatenate)",
+        "  daqp.solve (warm start)",
+    )
+    out: dict = {}
+    piece(out, total, partial(timed_solve, be), fresh_args(qps))
+    piece(out, dense, lambda qp: (qp.H, qp.G), fresh_args(qps))
+    piece(out, bounds, daqp_bounds, [(qp,) for qp in qps])
+    calls = []
+    for k, qp in enumerate(qps):
+        kw = {}
+        if k:
+            lam = np.zeros(qp.n_candidates)
+            lam[qps[k - 1].row_id] = sols[k - 1].z
+            kw["dual_start"] = np.concatenate([sols[k - 1].z_box, lam[qp.row_id]])
+        calls.append((qp.H, qp.f, qp.G, *daqp_bounds(qp), kw))
+    piece(out, call, lambda H, f, G, bu, bl, kw: daqp.solve(H, f, G, bu, bl, **kw), calls)
+    own = [s.solver_time for s in sols if s.solver_time is not None]
+    out["    of which DAQP's own time"] = float(np.median(own)) * 1e6 if own else None
+    parts = [out[k] for k in (total, dense, bounds, call)]
+    if None not in parts:
+        out["  rest: warm-start bookkeeping, checks, Solution"] = parts[0] - sum(parts[1:])
     return out
 
 
-def step_anatomy(ref, every: int = 5) -> dict:
-    """Median cost [us] of each piece of the package's N = 3 step on the recorded states. Uses
-    package internals (private names): a piece whose internals changed is reported as None."""
-    import dataclasses
+def fresh_args(qps: list) -> list[tuple]:
+    return [(fresh(qp),) for qp in qps]
 
+
+def daqp_bounds(qp) -> tuple[np.ndarray, np.ndarray]:
+    """DAQP's bupper, blower: the box as simple bounds, then the rows (as the backend does)."""
+    return np.concatenate([qp.ub, qp.h]), np.concatenate([qp.lb, np.full(qp.m, -DAQP_INF)])
+
+
+def step_anatomy(ref, every: int = 5) -> dict:
+    """Median cost [us] of each piece of the package's N = 3 step, each timed alone on the
+    recorded states (indented names are parts of the piece above), then the bookkeeping that
+    simulate does off the timed path."""
     from scara_qp import problem
-    from scara_qp.clearance import metric_pairs, min_distances
+    from scara_qp import simulate as sim
 
     sc = ref.scenario
     b = Builder(sc)
-    ks = range(100, ref.n_steps, every)
-    states = [(ref.q[k], ref.t[k]) for k in ks]
-    qps = [b.assemble(q, t) for q, t in states]
-    pairs = metric_pairs(sc.arms)
+    states = [(ref.q[k], ref.t[k]) for k in range(100, ref.n_steps, every)]
+    built = [b.assemble(q, t) for q, t in states]
+    qps = [qp for qp, _ in built]
     out: dict = {}
-
-    piece = partial(_piece, out)
-
-    piece("Builder.assemble", b.assemble, states)
-
-    def kernel(q, t):
-        problem._assemble(
-            b._code,
-            b._table,
-            b.pairs,
-            b._feat,
-            np.ascontiguousarray(q, float),
-            float(t),
-            sc.feedback_gain,
-            sc.regularization,
-            b.clearance,
-            sc.gain,
-            sc.cull,
-        )
-
-    piece("  _assemble kernel call", kernel, states)
-    fields = [{f.name: getattr(qp, f.name) for f in dataclasses.fields(qp)} for qp, _ in qps]
-    piece("  QP(...) construction", lambda kw: problem.QP(**kw), [(f,) for f in fields])
-    solves = [(qp,) for qp, _ in qps]
-    out |= daqp_pieces([qp for (qp,) in solves], sc.dt)
+    piece(out, "Builder.assemble", b.assemble, states)
+    consts = (sc.feedback_gain, sc.regularization, b.clearance, sc.gain, sc.cull)
+    piece(
+        out,
+        "  _assemble kernel call",
+        lambda: partial(problem._assemble, b._code, b._table, b.pairs, b._feat),
+        [(np.ascontiguousarray(q, float), float(t), *consts) for q, t in states],
+        resolve=True,
+    )
+    piece(out, "  QP(...) construction", fresh, [(qp,) for qp in qps])
+    out |= daqp_pieces(qps, sc.dt)
     be = make_backend("daqp")
     be.start(sc.dt)
-    sols = [be.solve(qp) for (qp,) in solves]
-    from scara_qp import simulate as sim
-
-    piece(
-        "apply (clip, checks)",
-        lambda s, qp: sim._apply(s, qp, be),
-        list(zip(sols, [a for (a,) in solves], strict=True)),
-    )
-    piece(
-        "min_distances",
-        lambda pose: min_distances(pose, pairs, sc.link_radius),
-        [(pose,) for _, pose in qps],
-    )
-    piece(
-        "Euler q + dt x",
-        lambda q, x: q + sc.dt * x.reshape(-1, 2),
-        [(q, s.x) for (q, _), s in zip(states, sols, strict=True)],
-    )
+    sols = [be.solve(fresh(qp)) for qp in qps]
+    solved = list(zip(sols, qps, strict=True))
+    piece(out, "apply (compiled clip)", lambda: sim._apply, [(*a, be) for a in solved], True)
+    euler = [(q, s.x) for (q, _), s in zip(states, sols, strict=True)]
+    piece(out, "Euler q + dt x", lambda q, x: q + sc.dt * x.reshape(-1, 2), euler)
+    pairs = metric_pairs(sc.arms)
+    poses = [(pose, pairs, sc.link_radius) for _, pose in built]
+    piece(out, "min_distances (compiled)", min_distances, poses)
+    off = "off the timed path:"
+    check = [(qp, s.x, 1e-6) for s, qp in solved]
+    piece(out, f"{off} kkt.violation_and_active", violation_and_active, check)
+    kkt = [(qp, s.x, s.z, s.z_box) for s, qp in solved]
+    piece(out, f"{off} kkt.residuals", residuals, kkt)
     return out
 
 
 def builder_target(ref, rounds: int) -> dict:
     """Builder.assemble against loop_build on the states of the recorded closed loop."""
     out = {}
-    cases = [("N=3", SMALL, ref.q, ref.t, 5, 5)]
     large = record(*LARGE)
-    cases.append(("N=32", LARGE, large.trace.q, large.trace.t, 1, 40))
-    for label, (name, ov), qs, ts, every, loop_every in cases:
+    cases = [("N=3", SMALL, ref, 100, 5, 5), ("N=32", LARGE, large, 0, 1, 40)]
+    for label, (name, ov), tr, first, every, loop_every in cases:
         sc, sc_off = load(name, ov), load(name, (*ov, "safety.cull=false"))
-        first = 100 if label == "N=3" else 0  # N = 3: after the simulate warm-up
-        states = [(qs[k], ts[k]) for k in range(first, len(ts), every)]
+        states = [(tr.q[k], tr.t[k]) for k in range(first, tr.n_steps, every)]
         loop_states = states[::loop_every]
         b, b_off = Builder(sc), Builder(sc_off)
         for fn in (b.assemble, b_off.assemble):
@@ -242,18 +252,18 @@ def builder_target(ref, rounds: int) -> dict:
             times["loop"].append(per_call_ns(loop, loop_states))
         pooled = {k: np.concatenate(v) for k, v in times.items()}
         res = {k: {"median": med_us(v), "p95": p95_us(v)} for k, v in pooled.items()}
+        loop_us = res["loop"]["median"]
         res |= {
             "states": len(states),
             "loop_states": len(loop_states),
             "rows_cull_off": int(b_off.n_candidates),
-            "ratio_loop_over_builder": res["loop"]["median"] / res["builder"]["median"],
-            "ratio_loop_over_builder_cull_off": res["loop"]["median"]
-            / res["builder_cull_off"]["median"],
+            "ratio_loop_over_builder": loop_us / res["builder"]["median"],
+            "ratio_loop_over_builder_cull_off": loop_us / res["builder_cull_off"]["median"],
         }
         out[label] = res
         log(
             f"  builder {label}: Builder {res['builder']['median']:.1f} us (cull off "
-            f"{res['builder_cull_off']['median']:.1f} us), loop {res['loop']['median']:.1f} us"
+            f"{res['builder_cull_off']['median']:.1f} us), loop {loop_us:.1f} us"
         )
     return out
 
@@ -268,7 +278,7 @@ def stretch_target(ref, step_us: float, own_us: float) -> dict:
     for k in range(100, ref.n_steps, 10):
         qp = loop_build(sc, ref.q[k], ref.t[k])
         bu = np.concatenate([qp.ub, qp.h])
-        bl = np.concatenate([qp.lb, np.full(qp.h.size, -1e30)])
+        bl = np.concatenate([qp.lb, np.full(qp.h.size, -DAQP_INF)])
         *_, info = daqp.solve(qp.H, qp.f, qp.G, bu, bl)
         own_full.append((info["solve_time"] + info["setup_time"]) * 1e6)
     full = float(np.median(own_full))
@@ -283,15 +293,17 @@ def stretch_target(ref, step_us: float, own_us: float) -> dict:
 # ---- target 2: wrapper overhead ----------------------------------------------------------
 
 
-def where_time_goes(spec: str, qps, dt: float, skip: int, count: int, top: int = 6) -> list:
-    """cProfile of count solves after `skip` unprofiled ones: the top entries by own time."""
-    backend = make(spec)
+def where_time_goes(spec: str, qps, dt: float, skip: int, count: int, top: int = 5) -> list:
+    """cProfile of count solves (fresh QP copies) after `skip` unprofiled ones: the top entries
+    by own time. A compiled extension's call is charged to the Python function that makes it."""
+    backend = make_backend(spec)
     backend.start(dt)
     for qp in qps[:skip]:
-        timed_solve(backend, qp)
+        timed_solve(backend, fresh(qp))
+    todo = [fresh(qp) for qp in qps[skip : skip + count]]
     prof = cProfile.Profile()
     prof.enable()
-    for qp in qps[skip : skip + count]:
+    for qp in todo:
         timed_solve(backend, qp)
     prof.disable()
     stats = pstats.Stats(prof).stats
@@ -304,7 +316,7 @@ def where_time_goes(spec: str, qps, dt: float, skip: int, count: int, top: int =
         entries.append((tt, where, calls))
     entries.sort(reverse=True)
     return [
-        {"where": w, "share": tt / total, "us_per_solve": tt / count * 1e6, "calls": c}
+        {"where": w, "share": tt / total, "us_per_solve": tt / len(todo) * 1e6, "calls": c}
         for tt, w, c in entries[:top]
     ]
 
@@ -320,57 +332,62 @@ def row_set_stats(qps) -> dict:
     }
 
 
+def backend_row(spec: str, rec, warmup: int, prof: int) -> dict:
+    """One backend's replay of the recorded sequence, and where its time goes."""
+    dt = rec.scenario.dt
+    rp = replay(spec, rec.qps, dt)
+    wall, own = rp.wall_ns[warmup:] / 1e3, rp.own_s[warmup:] * 1e6
+    has_own = bool(np.isfinite(own).any())
+    ratio = float(np.median(wall) / np.nanmedian(own)) if has_own else None
+    row = {
+        "backend": spec,
+        "wall_us_median": float(np.median(wall)),
+        "wall_us_p95": float(np.percentile(wall, 95)),
+        "own_us_median": float(np.nanmedian(own)) if has_own else None,
+        "overhead_us_median": float(np.nanmedian(wall - own)) if has_own else None,
+        "ratio_wall_over_own": ratio,
+        "own_exceeds_wall_steps": float(np.mean(own > wall)) if has_own else None,
+        "usable_fraction": float(np.isin(rp.status[warmup:], USABLE).mean()),
+        "x_max_abs_diff_vs_recorder": float(np.abs(rp.x - rec.dq).max()),
+    }
+    if ratio is not None and ratio > TARGETS["wall_over_own"]:
+        row["where"] = where_time_goes(spec, rec.qps, dt, 5, prof)
+        if spec == "daqp":
+            row["pieces_us"] = daqp_pieces(rec.qps[warmup : warmup + 300], dt)
+    return row
+
+
 def overhead_target() -> dict:
     out = {}
-    for label, (name, ov), warmup, prof in (("N=3", SMALL, 100, 1000), ("N=32", LARGE, 20, 60)):
+    for label, (name, ov), warmup, prof in (("N=3", SMALL, 100, 1000), ("N=32", LARGE, 20, 100)):
         rec = record(name, ov)
-        dt = rec.scenario.dt
         log(
             f"  {label}: recorded {len(rec.qps)} QPs of {name} with {RECORDER}, "
-            f"{rec.trace.rows.mean():.0f} rows and {rec.trace.active.mean():.1f} active on average"
+            f"{rec.rows.mean():.0f} rows and {rec.active.mean():.1f} active on average"
         )
         rows = []
-        for spec in [*replay_specs(), DAQPPresentRows.name]:
-            proto = spec == DAQPPresentRows.name
+        for spec in replay_specs():
             try:
-                rp = replay(spec, rec.qps, dt)
+                row = backend_row(spec, rec, warmup, prof)
             except Exception as error:  # a broken backend is a row, not a crash
                 rows.append({"backend": spec, "error": repr(error)})
+                log(f"    {spec:20s} error: {error!r}")
                 continue
-            wall, own = rp.wall_ns[warmup:] / 1e3, rp.own_s[warmup:] * 1e6
-            has_own = bool(np.isfinite(own).any())
-            row = {
-                "backend": spec,
-                "prototype": proto,
-                "wall_us_median": float(np.median(wall)),
-                "wall_us_p95": float(np.percentile(wall, 95)),
-                "own_us_median": float(np.nanmedian(own)) if has_own else None,
-                "overhead_us_median": float(np.nanmedian(wall - own)) if has_own else None,
-                "ratio_wall_over_own": float(np.median(wall) / np.nanmedian(own))
-                if has_own
-                else None,
-                "own_exceeds_wall_steps": float(np.mean(own > wall)) if has_own else None,
-                "usable_fraction": float(np.isin(rp.status[warmup:], USABLE).mean()),
-                "x_max_abs_diff_vs_recorder": float(np.abs(rp.x - rec.trace.dq).max()),
-            }
-            if spec == "daqp":
-                row["pieces_us"] = daqp_pieces(rec.qps[warmup : warmup + 200], dt)
-            if has_own and row["ratio_wall_over_own"] > 2:
-                row["where"] = where_time_goes(spec, rec.qps, dt, 5, prof)
             rows.append(row)
+            r = row["ratio_wall_over_own"]
             own_text = (
-                f"own {row['own_us_median']:9.1f} us  ratio {row['ratio_wall_over_own']:6.2f}"
-                if has_own
-                else "own (none reported)"
+                "own (none reported)"
+                if r is None
+                else f"own {row['own_us_median']:9.1f} us  ratio {r:6.2f}"
             )
             log(f"    {spec:20s} wall {row['wall_us_median']:9.1f} us  {own_text}")
         out[label] = {
             "scenario": f"{name} ({', '.join(ov)})",
             "qps": len(rec.qps),
             "warmup": warmup,
-            "rows_mean": float(rec.trace.rows.mean()),
+            "rows_mean": float(rec.rows.mean()),
             "candidates": int(rec.qps[0].n_candidates),
-            "active_mean": float(rec.trace.active.mean()),
+            "active_mean": float(rec.active.mean()),
             **row_set_stats(rec.qps),
             "backends": rows,
         }
@@ -380,9 +397,9 @@ def overhead_target() -> dict:
 # ---- target 3: rnn compiled against numpy ------------------------------------------------
 
 
-def rnn_target(warmup: int = 100, every: int = 5) -> dict:
-    from scara_qp.backends.rnn_kernel import substeps_compiled
-
+def rnn_target(warmup: int = 100) -> dict:
+    """The rnn backend compiled and numpy (public: the closed loops), then its kernels alone
+    from the same recorded states (rnn_kernels)."""
     sc = load("paper-encounter", ("duration=2",))
     simulate(sc, make_backend("rnn"), steps=50)  # compile
     t0 = time.perf_counter()
@@ -394,53 +411,69 @@ def rnn_target(warmup: int = 100, every: int = 5) -> dict:
     wall_n = time.perf_counter() - t0
     log(f"  numpy closed loop: {sc.n_steps} steps in {wall_n:.1f} s")
     k0 = make_backend("rnn").settings["k0"]
-    span = k0 * sc.dt
-    x = np.zeros(2 * sc.n_robots)
-    lam_all = np.zeros(tc.qps[0].n_candidates)
-    out_diff, replay_diff, t_comp, t_np, nsubs = [], [], [], [], []
-    clock = time.perf_counter_ns
-    for k, qp in enumerate(tc.qps):
-        lam = lam_all[qp.row_id]
-        a_max = min(1.0, 1.0 / max(step_bound(qp.H_blocks, qp.columns, qp.values, qp.n), 1e-300))
-        nsub = math.ceil(span / a_max)
-        args = (qp.H_blocks, qp.f)
-        cols, vals = np.ascontiguousarray(qp.columns), np.ascontiguousarray(qp.values)
-        xc, lc = x.copy(), lam.copy()
-        s = clock()
-        substeps_compiled(*args, cols, vals, qp.h, qp.lb, qp.ub, xc, lc, span / nsub, nsub, 0.0, 1)
-        t_comp.append(clock() - s)
-        if k % every == 0:
-            xn, ln = x.copy(), lam.copy()
-            G = qp.G
-            s = clock()
-            substeps_numpy(*args, G, qp.h, qp.lb, qp.ub, xn, ln, span / nsub, nsub, 0.0, 1)
-            t_np.append(clock() - s)
-            out_diff.append(max(np.abs(xc - xn).max(), np.abs(lc - ln).max(initial=0.0)))
-        replay_diff.append(np.abs(np.clip(xc, qp.lb, qp.ub) - tc.dq[k]).max())
-        nsubs.append(nsub)
-        x = xc
-        lam_all = np.zeros_like(lam_all)
-        lam_all[qp.row_id] = lc
     s = slice(warmup, None)
     res = {
         "scenario": f"paper-encounter (duration=2), {sc.n_steps} steps, k0 = {k0:g}",
-        "have_numba": HAVE_NUMBA,
-        "substeps_median": float(np.median(nsubs)),
         "rows_mean": float(tc.rows.mean()),
+        "substeps_median": float(np.median(tc.iterations)),
         "step_us": {"compiled": med_us(tc.step_ns[s]), "numpy": med_us(tn.step_ns[s])},
         "solve_us": {"compiled": med_us(tc.solve_ns[s]), "numpy": med_us(tn.solve_ns[s])},
-        "kernel_us": {
-            "compiled": med_us(t_comp[warmup:]),
-            "numpy": med_us(t_np[warmup // every :]),
-        },
         "closed_loop_wall_s": {"compiled": wall_c, "numpy": wall_n},
-        "per_step_output_max_abs_diff": float(max(out_diff)),
-        "per_step_steps_compared": len(out_diff),
-        "reconstruction_vs_backend_max_abs_diff": float(max(replay_diff)),
         "trajectory_max_abs_diff_q": float(np.abs(tc.q - tn.q).max()),
         "trajectory_max_abs_diff_dq": float(np.abs(tc.dq - tn.dq).max()),
     }
     res["ratio_step"] = res["step_us"]["numpy"] / res["step_us"]["compiled"]
     res["ratio_solve"] = res["solve_us"]["numpy"] / res["solve_us"]["compiled"]
+    try:
+        res |= rnn_kernels(tc, k0 * sc.dt, warmup)
+    except Exception as error:  # the kernel module's names moved: numbers missing, noted
+        res["kernels_error"] = f"not measured: {error!r}"
+    return res
+
+
+def rnn_kernels(tc, span: float, warmup: int, every: int = 5) -> dict:
+    """Replay the compiled closed loop's network state step by step through both kernels of
+    scara_qp.backends.rnn_kernel (private): their times and the largest output difference."""
+    from scara_qp.backends.rnn_kernel import (
+        HAVE_NUMBA,
+        step_bound,
+        substeps_compiled,
+        substeps_numpy,
+    )
+
+    x = np.zeros(2 * tc.scenario.n_robots)
+    lam_all = np.zeros(tc.qps[0].n_candidates)
+    out_diff, replay_diff, t_comp, t_np = [], [], [], []
+    clock = time.perf_counter_ns
+    for k, qp in enumerate(tc.qps):
+        lam = lam_all[qp.row_id]
+        a_max = min(1.0, 1.0 / max(step_bound(qp.H_blocks, qp.columns, qp.values, qp.n), 1e-300))
+        nsub = math.ceil(span / a_max)
+        tail = (qp.h, qp.lb, qp.ub)
+        cols, vals = np.ascontiguousarray(qp.columns), np.ascontiguousarray(qp.values)
+        xc, lc = x.copy(), lam.copy()
+        t0 = clock()
+        substeps_compiled(qp.H_blocks, qp.f, cols, vals, *tail, xc, lc, span / nsub, nsub, 0.0, 1)
+        t_comp.append(clock() - t0)
+        if k % every == 0:
+            xn, ln, G = x.copy(), lam.copy(), qp.G
+            t0 = clock()
+            substeps_numpy(qp.H_blocks, qp.f, G, *tail, xn, ln, span / nsub, nsub, 0.0, 1)
+            t_np.append(clock() - t0)
+            out_diff.append(max(np.abs(xc - xn).max(), np.abs(lc - ln).max(initial=0.0)))
+        replay_diff.append(np.abs(np.clip(xc, qp.lb, qp.ub) - tc.dq[k]).max())
+        x = xc
+        lam_all = np.zeros_like(lam_all)
+        lam_all[qp.row_id] = lc
+    res = {
+        "have_numba": HAVE_NUMBA,
+        "kernel_us": {
+            "compiled": med_us(t_comp[warmup:]),
+            "numpy": med_us(t_np[warmup // every :]),
+        },
+        "per_step_output_max_abs_diff": float(max(out_diff)),
+        "per_step_steps_compared": len(out_diff),
+        "reconstruction_vs_backend_max_abs_diff": float(max(replay_diff)),
+    }
     res["ratio_kernel"] = res["kernel_us"]["numpy"] / res["kernel_us"]["compiled"]
     return res

@@ -1,5 +1,6 @@
-"""`scara-qp bench --quick` once on a small sweep: summary.csv, the tables, environment.json,
-README.md and the figures; and the packaged default sweep's task list."""
+"""`scara-qp bench --quick` once on a small sweep (summary.csv, the tables, environment.json,
+README.md and the figures, checked in detail) and once on the packaged default sweep (end to
+end); and the default sweep's task list."""
 
 from __future__ import annotations
 
@@ -198,3 +199,25 @@ def test_default_sweep_task_list() -> None:
     assert {t.repeat for t in tasks} == set(range(sweep.repeats)) and sweep.repeats >= 2
     assert len({t.key for t in tasks}) == len(tasks)
     assert math.isfinite(sweep.quick_duration) and sweep.quick_duration > 0
+
+
+def test_default_quick_sweep_runs_end_to_end(tmp_path: Path) -> None:
+    """The packaged default sweep under --quick, once: every task a row, no failed run, the
+    tables, environment, README and figures written."""
+    out = tmp_path / "results"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["bench", "--out", str(out), "--quick", "--workers", "2"])
+    assert rc == 0
+    tasks = read_sweep().tasks
+    df = pd.read_csv(out / "summary.csv")
+    assert len(df) == len(tasks)
+    assert (df["error"].fillna("") == "").all()
+    assert set(df["backend"]) == {t.backend for t in tasks}
+    for c in KEY_COLUMNS + METRIC_COLUMNS:
+        assert c in df.columns, c
+    for name in ("summary.md", "summary.tex", "environment.json", "README.md"):
+        assert (out / name).stat().st_size > 0, name
+    figures = {p.name for p in (out / "figures").glob("*.png")}
+    assert "paper-encounter_points_compare.png" in figures
+    assert "paper-free_points_k0.png" in figures

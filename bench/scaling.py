@@ -99,7 +99,11 @@ def skipped_row(family: str, n: int, spec: str, reason: str) -> dict:
 def describe(spec: str) -> dict:
     """backend, kind (KIND: dense, sparse, matrix-free) and whether it solves the QP exactly
     (to its tolerance; the rnn in tracking mode does not)."""
-    return {"backend": spec, "kind": KIND.get(spec, ""), "exact": bool(make_backend(spec).exact)}
+    try:
+        exact = bool(make_backend(spec).exact)
+    except Exception:  # a backend that cannot be made: its row says why (skipped)
+        exact = None
+    return {"backend": spec, "kind": KIND.get(spec, ""), "exact": exact}
 
 
 def run(

@@ -58,7 +58,7 @@ def scaling_target(steps: int, cap_s: float, budget_s: float, out: Path, sizes) 
     slopes = scaling.slopes(table)
     pick = {
         "all": table,
-        "exact": table[table["exact"] == True],  # noqa: E712 (NaN in skipped rows)
+        "exact": table[table["exact"].eq(True)],
         "dense": table[table["kind"] == "dense"],
         "sparse": table[table["kind"] == "sparse"],
     }

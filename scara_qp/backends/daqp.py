@@ -67,24 +67,29 @@ class DAQP(Backend):
         self._lam_rows: np.ndarray | None = None  # (R,) last multipliers by candidate row id
         self._lam_box = np.zeros(0)
         self._kwargs = daqp_settings(self.settings["eps"], self.settings["max_iter"])
+        self._bu = self._bl = self._start = np.zeros(0)  # (n + R,) buffers, views passed
+
+    def _buffers(self, qp: QP) -> None:
+        """Bound buffers for n + R entries: the box first (constant), the rows after."""
+        n, size = qp.n, qp.n + qp.n_candidates
+        self._bu, self._bl, self._start = np.empty(size), np.full(size, -DAQP_INF), np.empty(size)
+        self._bu[:n], self._bl[:n] = qp.ub, qp.lb
+        self._lam_rows, self._lam_box = None, np.zeros(0)
 
     def solve(self, qp: QP) -> Solution:
         import daqp
 
         n, m = qp.n, qp.m
-        bu = np.concatenate([qp.ub, qp.h])
-        bl = np.concatenate([qp.lb, np.full(m, -DAQP_INF)])
+        if self._bu.shape[0] != n + qp.n_candidates:
+            self._buffers(qp)
+        bu, bl = self._bu[: n + m], self._bl[: n + m]
+        bu[n:] = qp.h
         kwargs = self._kwargs
-        warm = (
-            self.settings["warm_start"]
-            and self._lam_rows is not None
-            and self._lam_rows.shape[0] == qp.n_candidates
-            and self._lam_box.shape[0] == n
-        )
+        warm = self.settings["warm_start"] and self._lam_rows is not None
         if warm:
-            kwargs = kwargs | {
-                "dual_start": np.concatenate([self._lam_box, self._lam_rows[qp.row_id]])
-            }
+            start = self._start[: n + m]
+            start[:n], start[n:] = self._lam_box, self._lam_rows[qp.row_id]
+            kwargs = kwargs | {"dual_start": start}
         x, _, flag, info = daqp.solve(qp.H, qp.f, qp.G, bu, bl, **kwargs)
         status = STATUS.get(flag, Status.FAILED)
         iterations = int(info["iterations"])
@@ -93,11 +98,12 @@ class DAQP(Backend):
             return failed(qp, status if flag < 0 else Status.FAILED, iterations)
         lam = info["lam"]
         if self.settings["warm_start"]:
-            if not warm:
+            if self._lam_rows is None:
                 self._lam_rows = np.zeros(qp.n_candidates)
-            self._lam_rows.fill(0.0)
+            else:
+                self._lam_rows.fill(0.0)
             self._lam_rows[qp.row_id] = lam[n:]
-            self._lam_box = lam[:n].copy()
+            self._lam_box = lam[:n]
         return Solution(
             x=x,
             z=lam[n:],

@@ -1,7 +1,8 @@
 """`python -m bench.export BENCHMARKS.json OUT.csv`: one CSV row per pytest-benchmark result.
 
 Columns: name, group, min, median, iqr, max, mean, stddev [s] (per round), rounds, items (the
-QPs, states or steps one round covers) and median_per_item_us, then the machine info.
+QPs, states or steps one round covers), median_per_item_us, extra (the rest of the benchmark's
+extra_info as JSON), then the machine info.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ COLUMNS = (
     *STATS,
     "items",
     "median_per_item_us",
+    "extra",
     "machine",
     "processor",
     "cpu",
@@ -46,13 +48,15 @@ def rows(data: dict) -> list[dict]:
     out = []
     for b in data.get("benchmarks", []):
         stats = b.get("stats", {})
-        items = (b.get("extra_info") or {}).get("items")
+        extra = dict(b.get("extra_info") or {})
+        items = extra.pop("items", None)
         row = {"name": b.get("fullname") or b.get("name"), "group": b.get("group") or ""}
         row |= {k: stats.get(k, "") for k in STATS}
         row["items"] = items if items is not None else ""
         row["median_per_item_us"] = (
             f"{stats['median'] / items * 1e6:.6g}" if items and "median" in stats else ""
         )
+        row["extra"] = json.dumps(extra, sort_keys=True) if extra else ""
         out.append(row | machine)
     return out
 

@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--total",
         type=float,
-        default=225.0,
+        default=170.0,
         help="seconds the whole command aims at; the scaling study gets what is left (>= 60)",
     )
     p.add_argument("--sizes", default=",".join(map(str, scaling.SIZES)), help="scaling N values")

@@ -15,6 +15,7 @@ internals moved is reported as a missing number (None) with the error as its not
 from __future__ import annotations
 
 import cProfile
+import dataclasses
 import math
 import pstats
 import time
@@ -26,7 +27,7 @@ import numpy as np
 from scara_qp.backends import make_backend, timed_solve
 from scara_qp.clearance import metric_pairs, min_distances
 from scara_qp.kkt import residuals, violation_and_active
-from scara_qp.problem import Builder
+from scara_qp.problem import QP, Builder
 from scara_qp.simulate import simulate
 
 from .baselines import loop_build, naive_run
@@ -212,7 +213,8 @@ def step_anatomy(ref, every: int = 5) -> dict:
         [(np.ascontiguousarray(q, float), float(t), *consts) for q, t in states],
         resolve=True,
     )
-    piece(out, "  QP(...) construction", fresh, [(qp,) for qp in qps])
+    fields = [{f.name: getattr(qp, f.name) for f in dataclasses.fields(qp)} for qp in qps]
+    piece(out, "  QP(...) construction", lambda kw: QP(**kw), [(kw,) for kw in fields])
     out |= daqp_pieces(qps, sc.dt)
     be = make_backend("daqp")
     be.start(sc.dt)

@@ -7,9 +7,10 @@ neighbours (horizontal or vertical) are half a period apart and on opposite elbo
 a checkerboard. Two neighbours' end effectors then face each other once per period,
 SPACING - 2 RADIUS = 1 cm apart, inside d0 = 3 cm: every neighbour pair binds its barrier.
 Horizontal neighbours face each other at angles 0 or pi, vertical ones at pi/2 or 3 pi/2; every
-arm starts at pi/4 (or 5 pi/4), an eighth of a period from any meeting; the opposite elbow
-branches keep the links of facing neighbours from crossing there (diagonal neighbours are
-translated copies of each other and keep their distance).
+arm starts at pi/4 (or 5 pi/4), so the first vertical meeting comes after 1/8 of a period and
+the first horizontal one after 3/8 (line-N: t = 1.875 s). The opposite elbow branches keep the
+links of neighbours from crossing at the start (diagonal neighbours are translated copies of
+each other and keep their distance).
 """
 
 from __future__ import annotations

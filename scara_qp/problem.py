@@ -131,7 +131,7 @@ class Builder:
         else:
             pairs = np.stack(np.triu_indices(n, k=1), axis=1)
         self.pairs = pairs
-        self._box = scenario.qdot_max
+        self._box, self._lb = scenario.qdot_max, -scenario.qdot_max
         self._qmax = qmax
         self._code = MODELS.index(self.model)
         tr = scenario.trajectories
@@ -192,7 +192,7 @@ class Builder:
             feature_i=meta[2, :m],
             feature_j=meta[3, :m],
             h=h[:m],
-            lb=-self._box,
+            lb=self._lb,
             ub=self._box,
             row_id=meta[4, :m],
             candidates=self.candidates,

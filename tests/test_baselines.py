@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # plain `pytest` (not `python -m pytest`) leaves the root out
-    sys.path.insert(0, str(ROOT))
-
-from bench.baselines import loop_build, naive_run, naive_solve  # noqa: E402
-from scara_qp import scenario  # noqa: E402
-from scara_qp.backends import make_backend  # noqa: E402
-from scara_qp.problem import Builder  # noqa: E402
-from scara_qp.simulate import simulate  # noqa: E402
+from bench.baselines import loop_build, naive_run, naive_solve
+from scara_qp import scenario
+from scara_qp.backends import make_backend
+from scara_qp.problem import Builder
+from scara_qp.simulate import simulate
 
 SPECS = ["paper-encounter", "line-4"]
 
@@ -75,8 +68,10 @@ def test_naive_step_matches_daqp(spec, cull):
 
 
 def test_naive_closed_loop_matches_simulate():
-    sc = scenario.load("line-4", ["duration=0.2"])
+    """grid-4's first 0.2 s: a barrier row binds on every step (line-4's rows stay inactive)."""
+    sc = scenario.load("grid-4", ["duration=0.2"])
     ref = simulate(sc, make_backend("daqp"))
+    assert (ref.active > 0).all()
     mine = naive_run(sc)
     assert mine.step_ns.shape == ref.step_ns.shape
     np.testing.assert_allclose(mine.q, ref.q, atol=1e-9)

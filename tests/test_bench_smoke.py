@@ -210,7 +210,7 @@ def test_default_quick_sweep_runs_end_to_end(tmp_path: Path) -> None:
         rc = main(["bench", "--out", str(out), "--quick", "--workers", "2"])
     assert rc == 0
     tasks = read_sweep().tasks
-    df = pd.read_csv(out / "summary.csv")
+    df = pd.read_csv(out / "summary.csv", dtype={"error": str})
     assert len(df) == len(tasks)
     assert (df["error"].fillna("") == "").all()
     assert set(df["backend"]) == {t.backend for t in tasks}

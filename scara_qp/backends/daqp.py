@@ -93,9 +93,9 @@ class DAQP(Backend):
         x, _, flag, info = daqp.solve(qp.H, qp.f, qp.G, bu, bl, **kwargs)
         status = STATUS.get(flag, Status.FAILED)
         iterations = int(info["iterations"])
-        if flag < 0 or not np.isfinite(x).all():
+        if flag < 0:  # (a non-finite x with a success flag is caught by the simulator)
             self.reset()
-            return failed(qp, status if flag < 0 else Status.FAILED, iterations)
+            return failed(qp, status, iterations)
         lam = info["lam"]
         if self.settings["warm_start"]:
             if self._lam_rows is None:

@@ -32,7 +32,8 @@ How to read these tables:
   "solver's own" is the time the solver reports for itself, so the difference is wrapper overhead.
 - Success: the backend said solved (the rnn in tracking mode: by residuals alone), its primal and
   dual KKT residuals are under the profile's check tolerance (default 1e-6, high 1e-8, low 1e-3),
-  and the simulator needed no fallback. Best value of each column in bold.
+  and the simulator needed no fallback. Best value of each column in bold (ties at the digits
+  shown included).
 - Settings profiles: default (each solver's own defaults), high (eps = 1e-9), low (eps = 1e-3),
   applied to every backend with a tolerance knob; a backend without one runs its defaults.
 """
@@ -117,7 +118,7 @@ def figures(df: pd.DataFrame, out: Path, per_backend: bool = True) -> list[Path]
                 plots.runtime_distribution(
                     times,
                     figdir / f"{scen}_{model}_runtime.png",
-                    f"{scen}, {model}: solve time per step (timing repeats)",
+                    f"{scen}, {model}: solve time per step",
                 )
             )
     rnn = ok[ok["backend"].str.match(r"^rnn(:|$)")]

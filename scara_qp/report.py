@@ -114,7 +114,7 @@ def comparison(df: pd.DataFrame, profile: str = "default") -> list[Table]:
             for k, (c, (_, scale, _sense)) in enumerate(columns.items(), start=1):
                 v = line[c] * scale
                 row.append(fmt(v))
-                if best[c] is not None and not math.isnan(v) and math.isclose(v, best[c]):
+                if best[c] is not None and not math.isnan(v) and fmt(v) == fmt(best[c]):
                     bold.add((r, k))
             rows.append(row)
         header = ["backend"] + [label for label, _, _ in columns.values()]

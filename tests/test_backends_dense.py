@@ -71,8 +71,9 @@ def daqp_direct(qp: QP) -> np.ndarray:
     A = np.vstack([qp.G, np.eye(qp.n)])
     bu = np.concatenate([qp.h, qp.ub])
     bl = np.concatenate([np.full(qp.m, -1e30), qp.lb])
-    x, _, flag, _ = daqp.solve(qp.H, qp.f, A, bu, bl, np.zeros(qp.m + qp.n, dtype=np.int32),
-                               primal_tol=1e-12)
+    x, _, flag, _ = daqp.solve(
+        qp.H, qp.f, A, bu, bl, np.zeros(qp.m + qp.n, dtype=np.int32), primal_tol=1e-12
+    )
     assert flag == 1
     return x
 
@@ -194,8 +195,13 @@ def test_reference_solve(model: str, monkeypatch: pytest.MonkeyPatch) -> None:
 
 # ---- workspaces: varying rows, other scenarios, warm start -----------------------------------
 
-WORKSPACE = ["daqp:eps=1e-9", "daqp:eps=1e-9,warm_start=false", "quadprog", "piqp:eps=1e-9",
-             "piqp:eps=1e-9,sparse=true"]
+WORKSPACE = [
+    "daqp:eps=1e-9",
+    "daqp:eps=1e-9,warm_start=false",
+    "quadprog",
+    "piqp:eps=1e-9",
+    "piqp:eps=1e-9,sparse=true",
+]
 
 
 @pytest.mark.parametrize("spec", WORKSPACE)

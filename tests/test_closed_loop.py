@@ -77,7 +77,8 @@ def test_infeasible_start_is_pushed_out(backend: str) -> None:
     """Two robots start inside d0 (q0 given, allow_unsafe_start): the run finishes, the
     fallback is counted, and the pair ends outside d0 instead of staying locked in."""
     extra = (
-        "safety.allow_unsafe_start=true", "duration=1.0",
+        "safety.allow_unsafe_start=true",
+        "duration=1.0",
         # robot 1's end effector starts 1 cm from robot 2's base (d0 = 3 cm)
         "robots.1.q0=[-0.42702, 0.94715]",
         "control.qdot_max=0.5",

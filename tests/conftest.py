@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -29,6 +31,42 @@ def random_qps(
         if qp.m == 0 or qp.h.min() >= 0:
             out.append(qp)
     return out
+
+
+def contact_qps(model: str, count: int = 12, seed: int = 0, cull: bool = False) -> list[QP]:
+    """Builder QPs near contact: barrier gain 1.0 (instead of 10) and states within 1 rad of q0,
+    kept only where every guarded distance is >= d0 (x = 0 feasible)."""
+    sc = scenario.load(
+        "paper-encounter", [f"safety.cull={str(cull).lower()}", "safety.gain=1.0"], model=model
+    )
+    builder, rng, out = Builder(sc), np.random.default_rng(seed), []
+    while len(out) < count:
+        qp = builder.build(sc.q0 + rng.uniform(-1.0, 1.0, sc.q0.shape), rng.uniform(0, sc.duration))
+        if qp.m == 0 or qp.h.min() >= 0:
+            out.append(qp)
+    return out
+
+
+def seg_params(p0, p1, q0, q1) -> tuple[float, float]:
+    """Parameters (s, t) of the closest points of 2-D segments [p0, p1], [q0, q1] (generic
+    position): the crossing if they cross, else the best endpoint-to-segment projection."""
+    d1, d2, r = p1 - p0, q1 - q0, q0 - p0
+    den = d1[0] * d2[1] - d1[1] * d2[0]
+    if abs(den) > 1e-15:
+        s = (r[0] * d2[1] - r[1] * d2[0]) / den
+        t = (r[0] * d1[1] - r[1] * d1[0]) / den
+        if 0 <= s <= 1 and 0 <= t <= 1:
+            return s, t
+    best = (math.inf, 0.0, 0.0)
+    for s in (0.0, 1.0):
+        x = p0 + s * d1
+        t = min(1.0, max(0.0, float((x - q0) @ d2) / float(d2 @ d2)))
+        best = min(best, (float(np.linalg.norm(x - q0 - t * d2)), s, t))
+    for t in (0.0, 1.0):
+        y = q0 + t * d2
+        s = min(1.0, max(0.0, float((y - p0) @ d1) / float(d1 @ d1)))
+        best = min(best, (float(np.linalg.norm(p0 + s * d1 - y)), s, t))
+    return best[1], best[2]
 
 
 @pytest.fixture(params=["points", "closest", "capsules"])

@@ -7,6 +7,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from conftest import contact_qps
 
 from scara_qp import scenario
 from scara_qp.backends import REGISTRY, Status, make_backend, reference
@@ -40,20 +41,6 @@ KKT_TOL = 1e-6
 
 
 # ---- QPs and independent reference solves ----------------------------------------------------
-
-
-def contact_qps(model: str, count: int = 12, seed: int = 0, cull: bool = False) -> list[QP]:
-    """Builder QPs near contact: barrier gain 1.0 (instead of 10) and states within 1 rad of q0,
-    kept only where every guarded distance is >= d0 (x = 0 feasible)."""
-    sc = scenario.load(
-        "paper-encounter", [f"safety.cull={str(cull).lower()}", "safety.gain=1.0"], model=model
-    )
-    builder, rng, out = Builder(sc), np.random.default_rng(seed), []
-    while len(out) < count:
-        qp = builder.build(sc.q0 + rng.uniform(-1.0, 1.0, sc.q0.shape), rng.uniform(0, sc.duration))
-        if qp.m == 0 or qp.h.min() >= 0:
-            out.append(qp)
-    return out
 
 
 def quadprog_direct(qp: QP) -> np.ndarray:

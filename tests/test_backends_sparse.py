@@ -13,7 +13,7 @@ from functools import cache
 
 import numpy as np
 import pytest
-from conftest import random_qps
+from conftest import contact_qps, random_qps
 
 from scara_qp import scenario
 from scara_qp.backends import Status, make_backend
@@ -53,20 +53,6 @@ def x_tol(spec: str) -> float:
 
 
 # ---- QPs and the reference ------------------------------------------------------------------
-
-
-def contact_qps(model: str, count: int, seed: int, cull: bool) -> list[QP]:
-    """Builder QPs near contact: barrier gain 1.0 (at the preset's 10 no row binds at random
-    states) and joint angles within 1 rad of q0, kept where x = 0 is feasible."""
-    sc = scenario.load(
-        "paper-encounter", [f"safety.cull={str(cull).lower()}", "safety.gain=1.0"], model=model
-    )
-    builder, rng, out = Builder(sc), np.random.default_rng(seed), []
-    while len(out) < count:
-        qp = builder.build(sc.q0 + rng.uniform(-1.0, 1.0, sc.q0.shape), rng.uniform(0, sc.duration))
-        if qp.m == 0 or qp.h.min() >= 0:
-            out.append(qp)
-    return out
 
 
 def reference(qp: QP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

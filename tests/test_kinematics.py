@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import seg_params
 
 from scara_qp import scenario
 from scara_qp.kinematics import Arms
@@ -304,28 +305,6 @@ def test_trajectory_from_scenario_schema() -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def _seg_params(p0, p1, q0, q1) -> tuple[float, float]:
-    """Parameters (s, t) of the closest points of 2-D segments [p0, p1], [q0, q1] (generic
-    position): the crossing if they cross, else the best endpoint-to-segment projection."""
-    d1, d2, r = p1 - p0, q1 - q0, q0 - p0
-    den = d1[0] * d2[1] - d1[1] * d2[0]
-    if abs(den) > 1e-15:
-        s = (r[0] * d2[1] - r[1] * d2[0]) / den
-        t = (r[0] * d1[1] - r[1] * d1[0]) / den
-        if 0 <= s <= 1 and 0 <= t <= 1:
-            return s, t
-    best = (math.inf, 0.0, 0.0)
-    for s in (0.0, 1.0):
-        x = p0 + s * d1
-        t = min(1.0, max(0.0, float((x - q0) @ d2) / float(d2 @ d2)))
-        best = min(best, (float(np.linalg.norm(x - q0 - t * d2)), s, t))
-    for t in (0.0, 1.0):
-        y = q0 + t * d2
-        s = min(1.0, max(0.0, float((y - p0) @ d1) / float(d1 @ d1)))
-        best = min(best, (float(np.linalg.norm(p0 + s * d1 - y)), s, t))
-    return best[1], best[2]
-
-
 def _capsule_scenario(rng: np.random.Generator, n: int):
     sc = scenario.load(
         "paper-encounter", ["safety.cull=false", "safety.allow_unsafe_start=true"], "capsules"
@@ -357,7 +336,7 @@ def test_capsule_jacobian_matches_fixed_parameter_differences(seed: int) -> None
             la, lb = int(qp.feature_i[r]), int(qp.feature_j[r])
             seen.add((i, j, la, lb))
             P, Q = pose.points[i], pose.points[j]
-            s, t = _seg_params(P[la], P[la + 1], Q[lb], Q[lb + 1])
+            s, t = seg_params(P[la], P[la + 1], Q[lb], Q[lb + 1])
             d = (1 - s) * P[la] + s * P[la + 1] - (1 - t) * Q[lb] - t * Q[lb + 1]
             np.testing.assert_allclose(qp.h[r], 0.5 * sc.gain * (d @ d - D**2), atol=1e-13)
 

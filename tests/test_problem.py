@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import qpsolvers
+from conftest import seg_params
 
 from scara_qp import scenario
 from scara_qp.problem import QP, Builder
@@ -55,28 +56,6 @@ def _desired(spec: dict, t: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(spec["point"], dtype=float), np.zeros(2)
 
 
-def _seg_params(p0, p1, q0, q1) -> tuple[float, float]:
-    """Parameters (s, t) of the closest points of 2-D segments [p0, p1], [q0, q1] (generic
-    position): the crossing if they cross, else the best endpoint-to-segment projection."""
-    d1, d2, r = p1 - p0, q1 - q0, q0 - p0
-    den = d1[0] * d2[1] - d1[1] * d2[0]
-    if abs(den) > 1e-15:
-        s = (r[0] * d2[1] - r[1] * d2[0]) / den
-        t = (r[0] * d1[1] - r[1] * d1[0]) / den
-        if 0 <= s <= 1 and 0 <= t <= 1:
-            return s, t
-    best = (math.inf, 0.0, 0.0)
-    for s in (0.0, 1.0):
-        x = p0 + s * d1
-        t = min(1.0, max(0.0, float((x - q0) @ d2) / float(d2 @ d2)))
-        best = min(best, (float(np.linalg.norm(x - q0 - t * d2)), s, t))
-    for t in (0.0, 1.0):
-        y = q0 + t * d2
-        s = min(1.0, max(0.0, float((y - p0) @ d1) / float(d1 @ d1)))
-        best = min(best, (float(np.linalg.norm(p0 + s * d1 - y)), s, t))
-    return best[1], best[2]
-
-
 class Reference:
     """The scenario's QP built with loops from the validated raw table (sc.raw)."""
 
@@ -107,7 +86,7 @@ class Reference:
         )
         if self.model != "capsules":
             return Pi[fa] - Pj[fb], Ji[fa], Jj[fb]
-        s, t = _seg_params(Pi[fa], Pi[fa + 1], Pj[fb], Pj[fb + 1]) if st is None else st
+        s, t = seg_params(Pi[fa], Pi[fa + 1], Pj[fb], Pj[fb + 1]) if st is None else st
         ci = (1 - s) * Pi[fa] + s * Pi[fa + 1]
         cj = (1 - t) * Pj[fb] + t * Pj[fb + 1]
         Ja = (1 - s) * Ji[fa] + s * Ji[fa + 1]
@@ -234,7 +213,7 @@ def test_barrier_rows_predict_derivative(spec: str, model: str) -> None:
             st = None
             if model == "capsules":
                 P, Q = ref.fk(q)[i][0], ref.fk(q)[j][0]
-                st = _seg_params(P[a], P[a + 1], Q[b], Q[b + 1])
+                st = seg_params(P[a], P[a + 1], Q[b], Q[b + 1])
             b0 = ref.barrier(q, i, j, a, b, st)
             np.testing.assert_allclose(qp.h[r], sc.gain * b0, rtol=1e-12, atol=1e-14)
             fd = (ref.barrier(q + dq, i, j, a, b, st) - ref.barrier(q - dq, i, j, a, b, st)) / (

@@ -24,7 +24,7 @@ from .metrics import summarize
 from .outputs import atomic_write
 from .scenario import load
 from .simulate import Trace, simulate
-from .sweep import Sweep, Task
+from .sweep import Sweep, Task, run_file, run_key
 
 KEY_COLUMNS = ["group", "scenario", "model", "backend", "profile", "repeat"]
 SHIFT_US = 10.0  # shift of the shifted geometric mean of solve times [us] (as qpbenchmark)
@@ -85,12 +85,8 @@ def execute(task: Task, duration: float | None, keep_dir: str | None) -> dict[st
         "eps_applied": "eps" in backend.options,
     }
     if keep_dir is not None:
-        save_trace(trace, Path(keep_dir) / f"{_slug(task.key)}.npz")
+        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))
     return row
-
-
-def _slug(key: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_.=" else "_" for c in key)
 
 
 def save_trace(trace: Trace, path: Path) -> None:
@@ -143,10 +139,6 @@ def read_results(path: Path) -> pd.DataFrame:
     return df
 
 
-def _key(row: dict[str, Any] | pd.Series) -> str:
-    return "|".join(str(row[c]) for c in ["scenario", "model", "backend", "profile", "repeat"])
-
-
 def run_sweep(
     sweep: Sweep,
     out: Path,
@@ -164,7 +156,7 @@ def run_sweep(
     """
     path = out / "summary.csv"
     done = read_results(path)
-    finished = {_key(r) for _, r in done.iterrows()}
+    finished = {run_key(r) for _, r in done.iterrows()}
     todo = [t for t in sweep.tasks if t.key not in finished]
     rows = done.to_dict("records")
     duration = sweep.quick_duration if quick else None
@@ -208,7 +200,7 @@ def _parallel(
 def _ordered(df: pd.DataFrame, sweep: Sweep) -> pd.DataFrame:
     """Rows in the sweep's task order (deterministic whatever order they finished in)."""
     order = {t.key: k for k, t in enumerate(sweep.tasks)}
-    df = df.assign(_order=[order.get(_key(r), len(order)) for _, r in df.iterrows()])
+    df = df.assign(_order=[order.get(run_key(r), len(order)) for _, r in df.iterrows()])
     return df.sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True)
 
 

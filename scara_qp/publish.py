@@ -10,13 +10,12 @@ import numpy as np
 import pandas as pd
 
 from . import plots
-from .harness import _slug
 from .metrics import WARMUP_STEPS
 from .outputs import atomic_write
 from .report import comparison, ranking
 from .scenario import validate
 from .simulate import Trace
-from .sweep import Sweep
+from .sweep import Sweep, run_file, run_key
 
 README_HEAD = """# Results
 
@@ -78,7 +77,8 @@ def load_trace(path: Path) -> Trace:
 
 
 def _trace_of(out: Path, scenario: str, model: str, backend: str, profile: str, repeat: int):
-    path = out / "runs" / f"{_slug('|'.join([scenario, model, backend, profile, str(repeat)]))}.npz"
+    fields = {"scenario": scenario, "model": model, "backend": backend, "profile": profile}
+    path = run_file(out / "runs", run_key(fields | {"repeat": repeat}), ".npz")
     return load_trace(path) if path.exists() else None
 
 
@@ -97,8 +97,8 @@ def figures(df: pd.DataFrame, out: Path, per_backend: bool = True) -> list[Path]
                 continue
             traces[backend] = tr
             if per_backend:
-                name = _slug(f"{scen}_{model}_{backend}")
-                made.append(plots.paper_panels(tr, figdir / f"{name}.png"))
+                path = run_file(figdir, f"{scen}_{model}_{backend}", ".png")
+                made.append(plots.paper_panels(tr, path))
         if len(traces) > 1:
             made.append(plots.compare_panels(traces, figdir / f"{scen}_{model}_compare.png"))
         times = {}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import tomllib
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -14,6 +15,19 @@ from . import schema as s
 from .backends import PROFILES, available, make_backend
 from .errors import ConfigError, ScaraQPError
 from .scenario import MODELS, load, parse_override, read_text
+
+KEY_FIELDS = ("scenario", "model", "backend", "profile", "repeat")
+
+
+def run_key(fields: Mapping[str, Any]) -> str:
+    """The identity of one run (a Task, a summary.csv row): 'scenario|model|backend|profile|rep'."""
+    return "|".join(str(fields[k]) for k in KEY_FIELDS)
+
+
+def run_file(folder: Path, key: str, suffix: str) -> Path:
+    """A file-name-safe path for a run's key in folder."""
+    name = "".join(c if c.isalnum() or c in "-_.=" else "_" for c in key)
+    return folder / f"{name}{suffix}"
 
 
 @dataclass(frozen=True)
@@ -30,7 +44,7 @@ class Task:
 
     @property
     def key(self) -> str:
-        return "|".join([self.scenario, self.model, self.backend, self.profile, str(self.repeat)])
+        return run_key(vars(self))
 
     @property
     def accuracy(self) -> bool:

@@ -21,7 +21,7 @@ import pandas as pd
 from .backends import PROFILES, make_backend
 from .errors import ScaraQPError
 from .metrics import summarize
-from .outputs import atomic_write
+from .outputs import atomic_write, save_trace
 from .scenario import load
 from .simulate import Trace, simulate
 from .sweep import Sweep, Task, run_file, run_key
@@ -87,27 +87,6 @@ def execute(task: Task, duration: float | None, keep_dir: str | None) -> dict[st
     if keep_dir is not None:
         save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))
     return row
-
-
-def save_trace(trace: Trace, path: Path) -> None:
-    """The arrays the figures need (float32), for redrawing without re-simulating."""
-    import io
-
-    buf = io.BytesIO()
-    np.savez_compressed(
-        buf,
-        t=trace.t,
-        q=trace.q.astype(np.float32),
-        ee=trace.ee.astype(np.float32),
-        ref=trace.ref.astype(np.float32),
-        solve_us=(trace.solve_ns / 1e3).astype(np.float32),
-        min_point_distance=trace.min_point_distance,
-        min_link_clearance=trace.min_link_clearance,
-        max_multiplier=trace.max_multiplier.astype(np.float32),
-        scenario=trace.scenario.to_toml(),
-        backend=trace.backend,
-    )
-    atomic_write(path, buf.getvalue())
 
 
 def read_results(path: Path) -> pd.DataFrame:

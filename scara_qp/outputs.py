@@ -6,6 +6,7 @@ import io
 import json
 import os
 import tempfile
+import tomllib
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .metrics import per_robot_tracking, summarize
+from .scenario import validate
 from .simulate import FALLBACKS, Trace
 
 PACKAGES = (
@@ -183,3 +185,58 @@ def write_qps(trace: Trace, path: Path) -> None:
         scenario=np.array(trace.scenario.to_toml()),
     )
     atomic_write(path, buf.getvalue())
+
+
+def save_trace(trace: Trace, path: Path) -> None:
+    """The arrays the figures need (float32), for redrawing without re-simulating."""
+    buf = io.BytesIO()
+    np.savez_compressed(
+        buf,
+        t=trace.t,
+        q=trace.q.astype(np.float32),
+        ee=trace.ee.astype(np.float32),
+        ref=trace.ref.astype(np.float32),
+        solve_us=(trace.solve_ns / 1e3).astype(np.float32),
+        min_point_distance=trace.min_point_distance,
+        min_link_clearance=trace.min_link_clearance,
+        max_multiplier=trace.max_multiplier.astype(np.float32),
+        scenario=trace.scenario.to_toml(),
+        backend=trace.backend,
+    )
+    atomic_write(path, buf.getvalue())
+
+
+def load_trace(path: Path) -> Trace:
+    """A Trace rebuilt from save_trace's file: the plotted fields; the others are nan."""
+    with np.load(path, allow_pickle=False) as z:
+        data = {k: z[k] for k in z.files}
+    sc = validate(tomllib.loads(str(data["scenario"])), str(path))
+    S = data["t"].shape[0]
+    nan = np.full(S, np.nan)
+    zeros = np.zeros(S, dtype=np.int64)
+    return Trace(
+        scenario=sc,
+        backend=str(data["backend"]),
+        t=data["t"],
+        q=data["q"].astype(float),
+        dq=np.full((S, 2 * sc.n_robots), np.nan),
+        ee=data["ee"].astype(float),
+        ref=data["ref"].astype(float),
+        build_ns=zeros,
+        solve_ns=(data["solve_us"] * 1e3).astype(np.int64),
+        step_ns=zeros,
+        solver_time=nan,
+        status=np.full(S, "", dtype=object),
+        fallback=zeros,
+        iterations=zeros,
+        rows=zeros,
+        active=zeros,
+        min_point_distance=data["min_point_distance"],
+        min_link_clearance=data["min_link_clearance"],
+        max_violation=nan,
+        max_multiplier=data["max_multiplier"].astype(float),
+        primal=nan,
+        dual=nan,
+        gap=nan,
+        opt_error=nan,
+    )

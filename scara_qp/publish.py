@@ -11,9 +11,8 @@ import pandas as pd
 
 from . import plots
 from .metrics import WARMUP_STEPS
-from .outputs import atomic_write
+from .outputs import atomic_write, load_trace
 from .report import comparison, ranking
-from .scenario import validate
 from .simulate import Trace
 from .sweep import Sweep, run_file, run_key
 
@@ -36,44 +35,6 @@ How to read these tables:
 - Settings profiles: default (each solver's own defaults), high (eps = 1e-9), low (eps = 1e-3),
   applied to every backend with a tolerance knob; a backend without one runs its defaults.
 """
-
-
-def load_trace(path: Path) -> Trace:
-    """A Trace rebuilt from save_trace's file: the plotted fields; the others are nan."""
-    with np.load(path, allow_pickle=False) as z:
-        data = {k: z[k] for k in z.files}
-    import tomllib
-
-    sc = validate(tomllib.loads(str(data["scenario"])), str(path))
-    S = data["t"].shape[0]
-    nan = np.full(S, np.nan)
-    zeros = np.zeros(S, dtype=np.int64)
-    return Trace(
-        scenario=sc,
-        backend=str(data["backend"]),
-        t=data["t"],
-        q=data["q"].astype(float),
-        dq=np.full((S, 2 * sc.n_robots), np.nan),
-        ee=data["ee"].astype(float),
-        ref=data["ref"].astype(float),
-        build_ns=zeros,
-        solve_ns=(data["solve_us"] * 1e3).astype(np.int64),
-        step_ns=zeros,
-        solver_time=nan,
-        status=np.full(S, "", dtype=object),
-        fallback=zeros,
-        iterations=zeros,
-        rows=zeros,
-        active=zeros,
-        min_point_distance=data["min_point_distance"],
-        min_link_clearance=data["min_link_clearance"],
-        max_violation=nan,
-        max_multiplier=data["max_multiplier"].astype(float),
-        primal=nan,
-        dual=nan,
-        gap=nan,
-        opt_error=nan,
-    )
 
 
 def _trace_of(out: Path, scenario: str, model: str, backend: str, profile: str, repeat: int):

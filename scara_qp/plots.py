@@ -131,6 +131,18 @@ def _distances(ax: Axes, runs: dict[str, Trace], styles: Sequence[dict]) -> None
     ax.set_ylabel("distance [m]")
 
 
+def _closest_approach(ax: Axes, runs: dict[str, Trace], styles: Sequence[dict]) -> None:
+    """Min point distance [m] of each run, zoomed on 0 .. 4 d0 (where safety is decided)."""
+    d0 = next(iter(runs.values())).scenario.d0
+    for label, trace, style in zip(runs, runs.values(), styles, strict=True):
+        ax.plot(trace.t, trace.min_point_distance, label=label, **style)
+    ax.axhline(d0, color="r", lw=1, ls="--", label=f"d0 = {d0:g} m")
+    ax.set_ylim(0.0, 4 * d0)
+    ax.legend(fontsize="small", loc="upper right")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("min point distance [m]")
+
+
 def _multipliers(ax: Axes, runs: dict[str, Trace], styles: Sequence[dict]) -> None:
     """Largest constraint multiplier of each run against time (gaps where none reported)."""
     for (label, trace), style in zip(runs.items(), styles, strict=True):
@@ -231,16 +243,18 @@ def compare_panels(traces: dict[str, Trace], path: Path) -> Path:
 
 
 def k0_comparison(traces: dict[str, Trace], path: Path) -> Path:
-    """The paper's Fig. 5: (a) max multiplier and (b) max tracking error over robots against
-    time for several RNN gains; keys are labels such as 'k0=1e3'."""
+    """The paper's Fig. 5, plus safety: (a) max multiplier, (b) max tracking error over robots
+    and (c) the distances with the d0 line, against time, for several RNN gains; keys are
+    labels such as 'k0=1e3'. Where the barrier binds, (c) shows what a slow network costs."""
     first = next(iter(traces.values()))
     styles = _styles(len(traces), overlaid=True)
     fig = Figure(figsize=(PAGE, 3.0), layout="constrained")
-    left, right = fig.subplots(1, 2)
-    _letter((left, right))
-    _multipliers(left, traces, styles)
-    _errors(right, first.t, _worst_errors(traces), styles, list(traces))
-    right.set_ylabel("max tracking error over robots [m]")
+    axes = fig.subplots(1, 3)
+    _letter(axes)
+    _multipliers(axes[0], traces, styles)
+    _errors(axes[1], first.t, _worst_errors(traces), styles, list(traces))
+    axes[1].set_ylabel("max tracking error over robots [m]")
+    _closest_approach(axes[2], traces, styles)
     fig.suptitle(f"{_describe(first)}: RNN gain k0 (backend {first.backend.partition(':')[0]})")
     return _save(fig, path)
 

@@ -75,7 +75,7 @@ def execute(task: Task, duration: float | None, keep_dir: str | None) -> dict[st
         return row
     m = summarize(trace)
     ok = step_success(trace, CHECK_TOL[task.profile])
-    row |= {k: v for k, v in m.items()}
+    row |= m
     row |= {
         "error": "",
         "spec": backend.spec,

@@ -18,11 +18,10 @@ from .clearance import LINK_PAIRS, POINT_PAIRS, pairs_within
 from .geometry import closest_params
 from .jit import njit
 from .kinematics import Pose, _forward
-from .scenario import Scenario
+from .scenario import MODELS, Scenario
 from .trajectory import _evaluate
 
 ROWS_PER_PAIR = {"points": 8, "closest": 1, "capsules": 4}
-MODELS = ("points", "closest", "capsules")  # kernel codes 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -133,7 +132,7 @@ class Builder:
         self.pairs = pairs
         self._box, self._lb = scenario.qdot_max, -scenario.qdot_max
         self._qmax = qmax
-        self._code = MODELS.index(self.model)
+        self._code = MODELS.index(self.model)  # kernel codes: points 0, closest 1, capsules 2
         tr = scenario.trajectories
         self._table = np.concatenate(
             [

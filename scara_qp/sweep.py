@@ -99,11 +99,6 @@ def default_path() -> str:
     return str(resources.files("scara_qp") / "sweeps" / "default.toml")
 
 
-def all_backends() -> list[str]:
-    """'all' in a sweep: every installed registry backend."""
-    return available()
-
-
 def read_sweep(path: str | None = None) -> Sweep:
     """Load and validate a sweep file (default: the packaged default sweep). Every scenario and
     backend spec is checked before anything runs."""
@@ -131,7 +126,7 @@ def read_sweep(path: str | None = None) -> Sweep:
                     src, f"{where}.profiles[{k}]", f"must be one of {', '.join(PROFILES)}"
                 )
         backends = [
-            b for spec in group["backends"] for b in (all_backends() if spec == "all" else [spec])
+            b for spec in group["backends"] for b in (available() if spec == "all" else [spec])
         ]
         for k, item in enumerate(group["set"]):
             try:

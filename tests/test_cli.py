@@ -54,24 +54,27 @@ def run_cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, s
     return rc, out, err
 
 
+def run_args(out: Path) -> list[str]:
+    """`scara-qp run SCENARIO --backend BACKEND --set duration=DURATION --out out`."""
+    return [
+        "run",
+        SCENARIO,
+        "--backend",
+        BACKEND,
+        "--set",
+        f"duration={DURATION}",
+        "--out",
+        str(out),
+    ]
+
+
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     """`scara-qp run paper-encounter --backend daqp --set duration=0.2 --out DIR` and its stdout."""
     out = tmp_path_factory.mktemp("run") / "encounter"
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        rc = main(
-            [
-                "run",
-                SCENARIO,
-                "--backend",
-                BACKEND,
-                "--set",
-                f"duration={DURATION}",
-                "--out",
-                str(out),
-            ]
-        )
+        rc = main(run_args(out))
     assert rc == 0
     return out, buf.getvalue()
 
@@ -234,19 +237,7 @@ def test_run_summary_json(run_dir: tuple[Path, str], reference) -> None:
 
 def test_run_twice_gives_identical_trace_csv(run_dir: tuple[Path, str], tmp_path: Path) -> None:
     out, _ = run_dir
-    rc = main(
-        [
-            "run",
-            SCENARIO,
-            "--backend",
-            BACKEND,
-            "--set",
-            f"duration={DURATION}",
-            "--out",
-            str(tmp_path),
-        ]
-    )
-    assert rc == 0
+    assert main(run_args(tmp_path)) == 0
     assert (tmp_path / "trace.csv").read_bytes() == (out / "trace.csv").read_bytes()
 
 

@@ -71,11 +71,11 @@ def step_report(s: dict, checks: dict) -> list[str]:
     c_step, c_build, c_stretch = (
         "1. step vs naive >= 10x",
         "1. builder vs loop builder >= 10x (N = 3)",
-        "1. stretch: step <= 4x DAQP own time",
+        "1. stretch: step <= 4x DAQP's own solve of the 24-row QP (API call)",
     )
     checks[c_step] = s["ratio_naive_over_package"] >= TARGETS["step_vs_naive"]
     checks[c_build] = b["N=3"]["ratio_loop_over_builder"] >= TARGETS["builder_vs_loop"]
-    checks[c_stretch] = stretch["ratio_step_over_own_culled"] <= TARGETS["step_vs_daqp_own"]
+    checks[c_stretch] = stretch["ratio_step_over_api_full_cold"] <= TARGETS["step_vs_daqp_own"]
     lines = [
         "## 1. Whole closed-loop step at N = 3 (paper-encounter, daqp) vs the naive path",
         "",
@@ -130,12 +130,16 @@ def step_report(s: dict, checks: dict) -> list[str]:
         "",
         f"Builder target (N = 3) >= 10x: **{verdict(checks[c_build])}**.",
         "",
-        f"Stretch (step within 4x of DAQP's own solve time): DAQP reports "
-        f"{stretch['daqp_own_us_culled']:.2f} us on the package's culled QPs "
-        f"(step / own = {stretch['ratio_step_over_own_culled']:.0f}x) and "
-        f"{stretch['daqp_own_us_full_cold']:.2f} us cold on the full "
-        f"{s['rows_cull_off']}-row QP (step / that = "
-        f"{stretch['ratio_step_over_own_full_cold']:.1f}x): **{verdict(checks[c_stretch])}**.",
+        f"Stretch (step within 4x of DAQP's own solve time of that QP; the issue's anchor is "
+        f"DAQP's API at about 6 us on the {stretch['rows']}-row QP): one daqp.solve call on the "
+        f"full {stretch['rows']}-row QP, cold, takes {stretch['daqp_api_us_full_cold']:.2f} us "
+        f"wall here (step / that = {stretch['ratio_step_over_api_full_cold']:.1f}x): "
+        f"**{verdict(checks[c_stretch])}**. DAQP's internal timer, which leaves the Python "
+        f"call out, reports {stretch['daqp_own_us_full_cold']:.2f} us on that QP (step / that "
+        f"= {stretch['ratio_step_over_own_full_cold']:.1f}x) and "
+        f"{stretch['daqp_own_us_culled']:.2f} us on the package's culled QPs, warm (step / "
+        f"that = {stretch['ratio_step_over_own_culled']:.0f}x): against those the stretch is "
+        "out of reach of any Python loop.",
         "",
     ]
     return lines

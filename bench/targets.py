@@ -15,7 +15,6 @@ internals moved is reported as a missing number (None) with the error as its not
 from __future__ import annotations
 
 import cProfile
-import dataclasses
 import math
 import pstats
 import time
@@ -25,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from scara_qp.backends import make_backend, timed_solve
-from scara_qp.clearance import metric_pairs, min_distances
+from scara_qp.clearance import metric_pairs
 from scara_qp.kkt import residuals, violation_and_active
-from scara_qp.problem import QP, Builder
+from scara_qp.problem import Builder
 from scara_qp.simulate import simulate
 
 from .baselines import loop_build, naive_run
@@ -145,50 +144,48 @@ def step_target(rounds: int, warmup: int = 100) -> dict:
 
 def daqp_pieces(qps: list, dt: float) -> dict:
     """The package's DAQP backend taken apart on fresh copies of a QP sequence (as a closed
-    loop hands them over): the whole timed solve, the dense H and G it asks the QP for (QP's
-    scatter kernels), the bound vectors, daqp.solve warm started as the backend does (the
-    previous answer's multipliers mapped by row id), DAQP's own time, and the rest."""
+    loop hands them over): the whole timed solve; `prepare`, the compiled call that writes dense
+    H, f, G, the bounds and the warm start (sense) into the kept buffers; the DAQP call on what
+    prepare wrote for each step (the C function through ctypes, with the copies of x and lam);
+    DAQP's own time; the rest (statuses, the Solution, the timing wrapper). For comparison,
+    daqp.solve (the c_api=false path) on the same arguments, copied."""
     import daqp
 
     be = make_backend("daqp")
     be.start(dt)
-    sols = [timed_solve(be, fresh(qp))[0] for qp in qps]
+    calls, sols, direct_ns = [], [], []
+    clock = time.perf_counter_ns
+    for qp in qps:
+        args = be.prepare(fresh(qp))
+        calls.append(tuple(a.copy() for a in args))
+        if be._direct is not None:  # time the C call on this step's inputs, then really solve
+            t0 = clock()
+            be._direct.solve(qp.m)
+            direct_ns.append(clock() - t0)
+        sols.append(timed_solve(be, fresh(qp))[0])
     be = make_backend("daqp")
     be.start(dt)
-    total, dense, bounds, call = (
-        "daqp backend solve (timed_solve)",
-        "  QP.H + QP.G (dense, scatter kernels)",
-        "  bound vectors (concatenate)",
-        "  daqp.solve (warm start)",
+    total, prep, call, wrapper = (
+        f"daqp backend solve (timed_solve; DAQP called by {be.path})",
+        "  prepare: one compiled call, dense H, f, G, bounds, sense (warm start)",
+        "  daqp_quadprog through ctypes, copies of x and lam",
+        "  (for comparison: daqp.solve on the same arguments, the c_api=false path)",
     )
     out: dict = {}
     piece(out, total, partial(timed_solve, be), fresh_args(qps))
-    piece(out, dense, lambda qp: (qp.H, qp.G), fresh_args(qps))
-    piece(out, bounds, daqp_bounds, [(qp,) for qp in qps])
-    calls = []
-    for k, qp in enumerate(qps):
-        kw = {}
-        if k:
-            lam = np.zeros(qp.n_candidates)
-            lam[qps[k - 1].row_id] = sols[k - 1].z
-            kw["dual_start"] = np.concatenate([sols[k - 1].z_box, lam[qp.row_id]])
-        calls.append((qp.H, qp.f, qp.G, *daqp_bounds(qp), kw))
-    piece(out, call, lambda H, f, G, bu, bl, kw: daqp.solve(H, f, G, bu, bl, **kw), calls)
+    piece(out, prep, lambda: be.prepare, fresh_args(qps), resolve=True)
+    out[call] = med_us(direct_ns[20:]) if len(direct_ns) > 20 else None
     own = [s.solver_time for s in sols if s.solver_time is not None]
     out["    of which DAQP's own time"] = float(np.median(own)) * 1e6 if own else None
-    parts = [out[k] for k in (total, dense, bounds, call)]
+    parts = [out[k] for k in (total, prep, call)]
     if None not in parts:
-        out["  rest: warm-start bookkeeping, checks, Solution"] = parts[0] - sum(parts[1:])
+        out["  rest: status, Solution, timing wrapper"] = parts[0] - sum(parts[1:])
+    piece(out, wrapper, daqp.solve, calls)
     return out
 
 
 def fresh_args(qps: list) -> list[tuple]:
     return [(fresh(qp),) for qp in qps]
-
-
-def daqp_bounds(qp) -> tuple[np.ndarray, np.ndarray]:
-    """DAQP's bupper, blower: the box as simple bounds, then the rows (as the backend does)."""
-    return np.concatenate([qp.ub, qp.h]), np.concatenate([qp.lb, np.full(qp.m, -DAQP_INF)])
 
 
 def step_anatomy(ref, every: int = 5) -> dict:
@@ -204,32 +201,33 @@ def step_anatomy(ref, every: int = 5) -> dict:
     built = [b.assemble(q, t) for q, t in states]
     qps = [qp for qp, _ in built]
     out: dict = {}
-    piece(out, "Builder.assemble", b.assemble, states)
-    consts = (sc.feedback_gain, sc.regularization, b.clearance, sc.gain, sc.cull)
+    assemble, kernel = "Builder.assemble", "  _assemble kernel call (returns 2 packed arrays)"
+    piece(out, assemble, b.assemble, states)
     piece(
         out,
-        "  _assemble kernel call",
-        lambda: partial(problem._assemble, b._code, b._table, b.pairs, b._feat),
-        [(np.ascontiguousarray(q, float), float(t), *consts) for q, t in states],
+        kernel,
+        lambda: partial(problem._assemble, b._params, b._table, b.pairs, b._feat),
+        [(np.ascontiguousarray(q, float), float(t), b._rows_f, b._rows_i) for q, t in states],
         resolve=True,
-    )
-    fields = [{f.name: getattr(qp, f.name) for f in dataclasses.fields(qp)} for qp in qps]
-    piece(out, "  QP(...) construction", lambda kw: QP(**kw), [(kw,) for kw in fields])
+    )  # fmt: skip
+    if out[assemble] is not None and out[kernel] is not None:
+        out["  views of the packed arrays, QP and Pose"] = out[assemble] - out[kernel]
     out |= daqp_pieces(qps, sc.dt)
     be = make_backend("daqp")
     be.start(sc.dt)
     sols = [be.solve(fresh(qp)) for qp in qps]
-    solved = list(zip(sols, qps, strict=True))
-    piece(out, "apply (compiled clip)", lambda: sim._apply, [(*a, be) for a in solved], True)
-    euler = [(q, s.x) for (q, _), s in zip(states, sols, strict=True)]
-    piece(out, "Euler q + dt x", lambda q, x: q + sc.dt * x.reshape(-1, 2), euler)
-    pairs = metric_pairs(sc.arms)
-    poses = [(pose, pairs, sc.link_radius) for _, pose in built]
-    piece(out, "min_distances (compiled)", min_distances, poses)
+    S, pairs = len(states), metric_pairs(sc.arms)
+    logs = (np.zeros((S, *sc.q0.shape)), np.zeros((S, sc.q0.size)), np.zeros((S, *sc.q0.shape)))
+    advance = [
+        (s.x, qp.lb, qp.ub, sc.dt, pose.points, pairs, k, *logs)
+        for k, (s, (qp, pose)) in enumerate(zip(sols, built, strict=True))
+    ]
+    piece(out, "_advance: clip, Euler, logs, distances (compiled)", lambda: sim._advance,
+          advance, resolve=True)  # fmt: skip
     off = "off the timed path:"
-    check = [(qp, s.x, 1e-6) for s, qp in solved]
+    check = [(qp, s.x, 1e-6) for s, qp in zip(sols, qps, strict=True)]
     piece(out, f"{off} kkt.violation_and_active", violation_and_active, check)
-    kkt = [(qp, s.x, s.z, s.z_box) for s, qp in solved]
+    kkt = [(qp, s.x, s.z, s.z_box) for s, qp in zip(sols, qps, strict=True)]
     piece(out, f"{off} kkt.residuals", residuals, kkt)
     return out
 
@@ -271,22 +269,31 @@ def builder_target(ref, rounds: int) -> dict:
 
 
 def stretch_target(ref, step_us: float, own_us: float) -> dict:
-    """The step against DAQP's own time: on the package's (culled) QPs, and on the full 24-row
-    QP solved cold by daqp.solve on the same states."""
+    """The step against DAQP's own solve time of the N = 3 QP, two ways. The issue's anchor
+    ("DAQP's own API solves in about 6 us", 6 variables, 24 rows) is the wall time of one
+    daqp.solve call on the full QP, cold: measured here on the recorded states. DAQP's internal
+    timer (solve + setup time, the 'solver's own' column) is also given, on those QPs and on the
+    package's culled ones; it leaves out the Python call itself."""
     import daqp
 
     sc = ref.scenario
-    own_full = []
+    calls, own_full = [], []
     for k in range(100, ref.n_steps, 10):
         qp = loop_build(sc, ref.q[k], ref.t[k])
         bu = np.concatenate([qp.ub, qp.h])
         bl = np.concatenate([qp.lb, np.full(qp.h.size, -DAQP_INF)])
-        *_, info = daqp.solve(qp.H, qp.f, qp.G, bu, bl)
+        calls.append((qp.H, qp.f, qp.G, bu, bl))
+        *_, info = daqp.solve(*calls[-1])
         own_full.append((info["solve_time"] + info["setup_time"]) * 1e6)
+    per_call_ns(daqp.solve, calls[:20])
+    api = med_us(per_call_ns(daqp.solve, calls))
     full = float(np.median(own_full))
     return {
+        "rows": int(calls[0][2].shape[0]),
+        "daqp_api_us_full_cold": api,
         "daqp_own_us_culled": own_us,
         "daqp_own_us_full_cold": full,
+        "ratio_step_over_api_full_cold": step_us / api,
         "ratio_step_over_own_culled": step_us / own_us,
         "ratio_step_over_own_full_cold": step_us / full,
     }

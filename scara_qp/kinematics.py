@@ -24,7 +24,7 @@ def _forward(bases, links, q, P, J):
         J[i, 2, 0, 1], J[i, 2, 1, 1] = -l2 * s12, l2 * c12
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Pose:
     """Critical points and their Jacobians for N robots.
 

@@ -29,28 +29,49 @@ class QP:
     """One step's QP with row metadata. m barrier rows, n = 2N variables.
 
     H_blocks (N, 2, 2) the diagonal blocks of H; f (n,); values (m, 4) the nonzeros of each row
-    of G (a_i then a_j), in the columns (m, 4) 2 i + (0, 1), 2 j + (0, 1) of the robots
-    robot_i, robot_j (m,) it touches; feature_i, feature_j (m,) the
-    critical point (points, closest) or link (capsules) of each robot; h (m,); lb, ub (n,);
-    row_id (m,) the row's index into `candidates`, stable across steps; candidates (R, 2) the
-    robot pair of every candidate row: every feature pair of the robot pairs the broad phase
-    keeps (all pairs when culling is off). Static: the sparsity pattern of the largest G, for
-    backends that keep a fixed-pattern workspace. Culled rows are absent from G and h.
+    of G (a_i then a_j), in the columns (m, 4) 2 i + (0, 1), 2 j + (0, 1) of the two robots it
+    touches; index (5, m) per row: robot_i, robot_j, feature_i, feature_j (the critical point
+    for points and closest, the link for capsules, of each robot) and row_id, the row's index
+    into `candidates`, stable across steps (each also a property); h (m,); lb, ub (n,);
+    candidates (R, 2) the robot pair of every candidate row: every feature pair of the robot
+    pairs the broad phase keeps (all pairs when culling is off). Static: the sparsity pattern of
+    the largest G, for backends that keep a fixed-pattern workspace. Culled rows are absent.
     """
 
     H_blocks: np.ndarray
     f: np.ndarray
     values: np.ndarray
     columns: np.ndarray
-    robot_i: np.ndarray
-    robot_j: np.ndarray
-    feature_i: np.ndarray
-    feature_j: np.ndarray
+    index: np.ndarray
     h: np.ndarray
     lb: np.ndarray
     ub: np.ndarray
-    row_id: np.ndarray
     candidates: np.ndarray
+
+    @property
+    def robot_i(self) -> np.ndarray:
+        """(m,) the first robot of each row."""
+        return self.index[0]
+
+    @property
+    def robot_j(self) -> np.ndarray:
+        """(m,) the second robot of each row."""
+        return self.index[1]
+
+    @property
+    def feature_i(self) -> np.ndarray:
+        """(m,) robot_i's critical point (points, closest) or link (capsules) of each row."""
+        return self.index[2]
+
+    @property
+    def feature_j(self) -> np.ndarray:
+        """(m,) robot_j's critical point or link of each row."""
+        return self.index[3]
+
+    @property
+    def row_id(self) -> np.ndarray:
+        """(m,) each row's index into `candidates`, stable across steps."""
+        return self.index[4]
 
     @property
     def n(self) -> int:
@@ -132,7 +153,6 @@ class Builder:
         self.pairs = pairs
         self._box, self._lb = scenario.qdot_max, -scenario.qdot_max
         self._qmax = qmax
-        self._code = MODELS.index(self.model)  # kernel codes: points 0, closest 1, capsules 2
         tr = scenario.trajectories
         self._table = np.concatenate(
             [
@@ -151,7 +171,15 @@ class Builder:
         self._feat = LINK_PAIRS if self.model == "capsules" else POINT_PAIRS[1:]  # no base-base
         per = ROWS_PER_PAIR[self.model]
         self.candidates = np.repeat(pairs, per, axis=0)
-        self.n_candidates = self.candidates.shape[0]
+        self.n_candidates = R = self.candidates.shape[0]
+        self._N = n
+        sc = scenario
+        # kernel model code (points 0, closest 1, capsules 2), C0, eps, D, k1, cull: one array
+        # (each argument of a compiled call costs dispatch time)
+        code = MODELS.index(self.model)
+        consts = (code, sc.feedback_gain, sc.regularization, self.clearance, sc.gain, sc.cull)
+        self._params = np.array(consts, dtype=float)
+        self._rows_f, self._rows_i = np.empty((R, 5)), np.empty((R, 9), dtype=np.int64)
 
     def _cull_gap(self) -> np.ndarray:
         """Per-robot share of the gap beyond which every row of a pair is provably inactive.
@@ -167,36 +195,28 @@ class Builder:
     def assemble(self, q: np.ndarray, t: float) -> tuple[QP, Pose]:
         """The QP at joint angles q (N, 2) [rad] and time t [s], and the pose it was built at.
         One compiled call evaluates kinematics, r_d(t), the objective and every candidate row."""
-        sc = self.scenario
-        P, J, H, f, vals, cols, h, meta, m = _assemble(
-            self._code,
-            self._table,
-            self.pairs,
-            self._feat,
-            np.ascontiguousarray(q, float),
-            float(t),
-            sc.feedback_gain,
-            sc.regularization,
-            self.clearance,
-            sc.gain,
-            sc.cull,
-        )
-        qp = QP(
-            H_blocks=H,
-            f=f,
-            values=vals[:m],
-            columns=cols[:m],
-            robot_i=meta[0, :m],
-            robot_j=meta[1, :m],
-            feature_i=meta[2, :m],
-            feature_j=meta[3, :m],
-            h=h[:m],
-            lb=self._lb,
-            ub=self._box,
-            row_id=meta[4, :m],
-            candidates=self.candidates,
-        )
-        return qp, Pose(points=P, jac=J)
+        F, ints, m = _assemble(
+            self._params, self._table, self.pairs, self._feat, np.ascontiguousarray(q, float),
+            float(t), self._rows_f, self._rows_i,
+        )  # fmt: skip
+        N, e = self._N, 24 * self._N  # e: where the rows start in F
+        fields = {
+            "H_blocks": F[18 * N : 22 * N].reshape(N, 2, 2),
+            "f": F[22 * N : e],
+            "values": F[e : e + 4 * m].reshape(m, 4),
+            "columns": ints[: 4 * m].reshape(m, 4),
+            "index": ints[4 * m :].reshape(5, m),
+            "h": F[e + 4 * m :],
+            "lb": self._lb,
+            "ub": self._box,
+            "candidates": self.candidates,
+        }
+        # The frozen dataclass's __init__ sets each field through object.__setattr__ (about 1 us
+        # for the 9, a fifteenth of a step at N = 3); filling __dict__ makes the same object.
+        qp = object.__new__(QP)
+        qp.__dict__.update(fields)
+        pose = Pose(points=F[: 6 * N].reshape(N, 3, 2), jac=F[6 * N : 18 * N].reshape(N, 3, 2, 2))
+        return qp, pose
 
     def build(self, q: np.ndarray, t: float) -> QP:
         """The QP at joint angles q (N, 2) [rad] and time t [s]."""
@@ -206,11 +226,23 @@ class Builder:
 # Builder._table has one row per robot, the constants the kernel needs in one array (each array
 # argument of a compiled call costs dispatch time): columns base 0:2, links 2:4, center 4:6,
 # radius 6, omega 7, phase 8, sweep 9:11, line period 11, qdot_max 12:14. (Literal slices in
-# the kernel: numba reloads slice objects held in globals on every call.)
+# the kernel: numba reloads slice objects held in globals on every call.) Each array a compiled
+# call returns costs about 0.4 us to box, so the kernel returns two: F = points (6N), Jacobians
+# (12N), H blocks (4N), f (2N), row values (4m), h (m); ints = columns (4m), then the index
+# (5, m); assemble views them. Rows are evaluated into the
+# Builder's kept (R, 5) / (R, 9) buffers first, since m is known only at the end.
 
 
 @njit
-def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
+def _assemble(params, table, pairs, feat, q, t, rows_f, rows_i):
+    code, C0, eps, D, k1, cull = (
+        int(params[0]),
+        params[1],
+        params[2],
+        params[3],
+        params[4],
+        params[5],
+    )
     n = table.shape[0]
     P, J = np.empty((n, 3, 2)), np.zeros((n, 3, 2, 2))
     _forward(table[:, 0:2], table[:, 2:4], q, P, J)
@@ -229,11 +261,17 @@ def _assemble(code, table, pairs, feat, q, t, C0, eps, D, k1, cull):
     )
     H, f = np.empty((n, 2, 2)), np.empty(2 * n)
     _objective(P, J, r_d[0], rdot_d[0], C0, eps, H, f)
-    R = pairs.shape[0] * (feat.shape[0] if code != 1 else 1)
-    vals, cols, h = np.empty((R, 4)), np.empty((R, 4), dtype=np.int64), np.empty(R)
-    meta = np.empty((5, R), dtype=np.int64)  # robot_i, robot_j, feature_i, feature_j, row_id
+    vals, h, cols = rows_f[:, :4], rows_f[:, 4], rows_i[:, :4]
+    meta = rows_i[:, 4:].T  # robot_i, robot_j, feature_i, feature_j, row_id
     m = _rows(code, P, J, pairs, feat, (D, k1, table[:, 12:14], cull), (vals, cols, h, meta))
-    return P, J, H, f, vals, cols, h, meta, m
+    e = 24 * n
+    F, ints = np.empty(e + 5 * m), np.empty(9 * m, dtype=np.int64)
+    F[: 6 * n], F[6 * n : 18 * n] = P.ravel(), J.ravel()
+    F[18 * n : 22 * n], F[22 * n : e] = H.ravel(), f
+    F[e : e + 4 * m], F[e + 4 * m :] = vals[:m].ravel(), h[:m]
+    ints[: 4 * m] = cols[:m].ravel()
+    ints[4 * m :] = meta[:, :m].ravel()
+    return F, ints, m
 
 
 @njit

@@ -10,7 +10,7 @@ import numpy as np
 
 from .backends import Backend, Status, timed_solve
 from .backends.reference import reference_solve
-from .clearance import metric_pairs, min_distances
+from .clearance import _min_distances, metric_pairs
 from .fallback import relaxed_solve
 from .jit import njit
 from .kkt import residuals, violation_and_active
@@ -97,22 +97,27 @@ def simulate(
     q_log, dq_log = np.zeros((S, N, 2)), np.zeros((S, n))
     ee_log, ref_log = np.zeros((S, N, 2)), np.zeros((S, N, 2))
     qps: list[QP] = []
-    q = sc.q0.copy()
+    q_log[0] = sc.q0
     backend.start(dt)
     duals = backend.reports_duals
     clock = time.perf_counter_ns
     for k in range(S):
         t0 = clock()
-        t = k * dt
-        qp, pose = builder.assemble(q, t)
+        qp, pose = builder.assemble(q_log[k], k * dt)
         t1 = clock()
         sol, solve_ns = timed_solve(backend, qp)
-        x, fb = _apply(sol, qp, backend)
-        q_log[k], dq_log[k], ee_log[k] = q, x, pose.end_effector
-        q = q + dt * x.reshape(N, 2)
-        dist = min_distances(pose, pairs, sc.link_radius)
-        rec["min_point_distance"][k], rec["min_link_clearance"][k] = dist
+        x, fb = sol.x, 0
+        if not (sol.status in USABLE and _is_command(x, n)):
+            x = _NAN
+        logs = (dt, pose.points, pairs, k, q_log, dq_log, ee_log)
+        ok, d_point, d_link = _advance(x, qp.lb, qp.ub, *logs)
+        if not ok:
+            x, fb = _fallback(qp, backend)
+            ok, d_point, d_link = _advance(x, qp.lb, qp.ub, *logs)
         t2 = clock()
+        x = dq_log[k]
+        rec["min_point_distance"][k] = d_point
+        rec["min_link_clearance"][k] = d_link - 2.0 * sc.link_radius
         rec["build_ns"][k], rec["solve_ns"][k], rec["step_ns"][k] = t1 - t0, solve_ns, t2 - t0
         # below: bookkeeping off the timing path
         rec["solver_time"][k] = np.nan if sol.solver_time is None else sol.solver_time
@@ -163,30 +168,46 @@ _SCALAR_FIELDS = (
 )
 
 
+_NAN = np.full(1, np.nan)  # stands for an unusable answer: _advance rejects it
+
+
+def _is_command(x, n: int) -> bool:
+    return isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)
+
+
 @njit
-def _clip_finite(x, lb, ub, out):
-    """out = x clipped to [lb, ub]; False (out unusable) if x has a NaN or an infinity."""
-    for i in range(x.shape[0]):
+def _advance(x, lb, ub, dt, P, pairs, k, q_log, dq_log, ee_log):
+    """Apply x (n,) for step k: dq_log[k] = x clipped to [lb, ub], q_log[k + 1] = q_log[k] +
+    dt dq_log[k] (explicit Euler; none after the last step), ee_log[k] from the critical points
+    P (N, 3, 2). Returns (False, nan, nan) and writes nothing if x is not n finite numbers, else
+    (True, d_min, the minimum link distance) of the robot pairs at P [m]."""
+    n = lb.shape[0]
+    if x.shape[0] != n:
+        return False, np.nan, np.nan
+    for i in range(n):
         if not np.isfinite(x[i]):
-            return False
-        out[i] = min(max(x[i], lb[i]), ub[i])
-    return True
+            return False, np.nan, np.nan
+    for i in range(n):
+        dq_log[k, i] = min(max(x[i], lb[i]), ub[i])
+    last = k + 1 == q_log.shape[0]
+    for r in range(P.shape[0]):
+        for c in range(2):
+            ee_log[k, r, c] = P[r, 2, c]
+            if not last:
+                q_log[k + 1, r, c] = q_log[k, r, c] + dt * dq_log[k, 2 * r + c]
+    d_point, d_link = _min_distances(P, pairs)
+    return True, d_point, d_link
 
 
 def _shaped(sol, qp: QP) -> bool:
     return sol.x.shape == (qp.n,) and sol.z.shape == (qp.m,) and sol.z_box.shape == (qp.n,)
 
 
-def _apply(sol, qp: QP, backend: Backend) -> tuple[np.ndarray, int]:
-    """The command to execute and its FALLBACKS index: the backend's x if usable (clipped to the
-    box), else the relaxed QP's, else zero. A failed backend's kept state is reset."""
-    x = sol.x
-    if sol.status in USABLE and x.shape == (qp.n,):
-        clipped = np.empty(qp.n)
-        if _clip_finite(np.asarray(x, dtype=float), qp.lb, qp.ub, clipped):
-            return clipped, 0
+def _fallback(qp: QP, backend: Backend) -> tuple[np.ndarray, int]:
+    """The command when the backend's answer is not usable, and its FALLBACKS index: the relaxed
+    QP's x, else zero. The failed backend's kept state is reset."""
     backend.reset()
     relaxed = relaxed_solve(qp)
-    if relaxed is not None:
+    if relaxed is not None and np.isfinite(relaxed).all():
         return relaxed, 1
     return np.zeros(qp.n), 2

@@ -10,7 +10,7 @@ import pytest
 from conftest import contact_qps
 
 from scara_qp import scenario
-from scara_qp.backends import REGISTRY, Status, make_backend, reference
+from scara_qp.backends import REGISTRY, Status, daqp_capi, make_backend, reference
 from scara_qp.backends import daqp as daqp_backend
 from scara_qp.backends import piqp as piqp_backend
 from scara_qp.backends import quadprog as quadprog_backend
@@ -113,6 +113,7 @@ OWN = {
     "daqp:eps=1e-9": EXACT_TOL,
     "daqp:eps=1e-9,warm_start=false": EXACT_TOL,
     "daqp": EXACT_TOL,
+    "daqp:c_api=false": EXACT_TOL,
     "quadprog": EXACT_TOL,
     "piqp:eps=1e-9": IPM_TOL,
     "piqp:eps=1e-9,sparse=true": IPM_TOL,
@@ -185,6 +186,7 @@ def test_reference_solve(model: str, monkeypatch: pytest.MonkeyPatch) -> None:
 WORKSPACE = [
     "daqp:eps=1e-9",
     "daqp:eps=1e-9,warm_start=false",
+    "daqp:eps=1e-9,c_api=false",
     "quadprog",
     "piqp:eps=1e-9",
     "piqp:eps=1e-9,sparse=true",
@@ -232,6 +234,96 @@ def test_daqp_warm_start() -> None:
     assert active >= 50 and its_warm < 0.8 * its_cold, (active, its_warm, its_cold)
 
 
+def contact_loop(steps: int = 150) -> list[QP]:
+    """The QPs of a closed loop near contact (capsules, gain 1: rows bind on most steps),
+    driven by daqp; the same sequence every call."""
+    sc = scenario.load("paper-encounter", ["safety.cull=true", "safety.gain=1.0"], "capsules")
+    builder, q, dt, be = Builder(sc), sc.q0.copy(), 0.01, make_backend("daqp:c_api=false")
+    qps = []
+    for k in range(steps):
+        qps.append(builder.build(q, k * dt))
+        q = q + dt * be.solve(qps[-1]).x.reshape(q.shape)
+    return qps
+
+
+def test_daqp_c_api_is_used() -> None:
+    """The pinned daqp 0.11 passes daqp_capi's layout checks, so the default backend calls the C
+    function; c_api=false goes through daqp.solve."""
+    assert daqp_capi.load() is not None
+    assert make_backend("daqp").path == "c_api"
+    assert make_backend("daqp:c_api=false").path == "daqp.solve"
+
+
+@pytest.mark.parametrize("options", ["", "eps=1e-9", "warm_start=false", "max_iter=2"])
+def test_daqp_c_api_same_as_daqp_solve(options: str) -> None:
+    """Step by step along a contact loop (and through an infeasible QP, which resets the warm
+    start), the C call and daqp.solve give identical x, duals, status and iterations."""
+    qps = contact_loop()
+    qps.insert(60, infeasible(qps[60]))
+    tail = f",{options}" if options else ""
+    direct, wrapper = (
+        make_backend(f"daqp:c_api=true{tail}"),
+        make_backend(f"daqp:c_api=false{tail}"),
+    )
+    statuses = set()
+    for qp in qps:
+        a, b = direct.solve(qp), wrapper.solve(qp)
+        assert a.status is b.status and a.iterations == b.iterations
+        for u, v in ((a.x, b.x), (a.z, b.z), (a.z_box, b.z_box)):
+            assert np.array_equal(u, v)
+        if a.status is Status.SOLVED:
+            assert a.solver_time > 0 and b.solver_time > 0
+        statuses.add(a.status)
+    limited = options == "max_iter=2"  # then the infeasible QP stops at the limit too
+    assert Status.SOLVED in statuses and (limited or Status.INFEASIBLE in statuses)
+    assert (Status.MAX_ITER in statuses) == limited
+
+
+def test_daqp_sense_warm_start_is_dual_start() -> None:
+    """The working set the backend writes into sense is what daqp.solve's own dual_start makes of
+    the previous step's multipliers mapped by row id (an independent warm start): same x and
+    iterations every step."""
+    import daqp
+
+    qps = contact_loop()
+    backend = make_backend("daqp:c_api=false")
+    prev = None
+    for qp in qps:
+        sol = backend.solve(qp)
+        bu, bl = np.concatenate([qp.ub, qp.h]), np.concatenate([qp.lb, np.full(qp.m, -1e30)])
+        kw = {}
+        if prev is not None:
+            by_id = dict(zip(prev[0].row_id.tolist(), prev[1].z.tolist(), strict=True))
+            rows = [by_id.get(r, 0.0) for r in qp.row_id.tolist()]
+            kw["dual_start"] = np.concatenate([prev[1].z_box, rows])
+        x, _, _, info = daqp.solve(qp.H, qp.f, qp.G, bu, bl, **kw)
+        assert np.array_equal(sol.x, x) and sol.iterations == info["iterations"]
+        prev = (qp, sol)
+
+
+def test_daqp_c_api_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Another daqp version, or a check QP that disagrees, leaves the backend on daqp.solve."""
+    import daqp
+
+    api = daqp_capi.load()
+
+    def perturbed(*args, **kwargs):
+        x, fval, flag, info = daqp.solve(*args, **kwargs)
+        return x + 1e-15, fval, flag, info
+
+    assert not daqp_capi._agrees(api, perturbed)
+    monkeypatch.setattr(daqp_capi.metadata, "version", lambda name: "0.12.0")
+    daqp_capi.load.cache_clear()
+    try:
+        assert daqp_capi.load() is None
+        backend = make_backend("daqp")
+        assert backend.path == "daqp.solve"
+        qp = contact_loop(20)[-1]
+        assert np.array_equal(backend.solve(qp).x, make_backend("daqp:c_api=false").solve(qp).x)
+    finally:
+        daqp_capi.load.cache_clear()
+
+
 # ---- hard QPs: infeasible, singular H, iteration limits --------------------------------------
 
 
@@ -244,7 +336,15 @@ def infeasible(qp: QP) -> QP:
     return dataclasses.replace(qp, h=h)
 
 
-HARD = ["daqp", "daqp:warm_start=false", "quadprog", "piqp", "piqp:sparse=true", "qpsolvers-naive"]
+HARD = [
+    "daqp",
+    "daqp:warm_start=false",
+    "daqp:c_api=false",
+    "quadprog",
+    "piqp",
+    "piqp:sparse=true",
+    "qpsolvers-naive",
+]
 
 
 @pytest.mark.parametrize("spec", HARD + qpsolvers_specs())
@@ -282,7 +382,7 @@ def test_singular_h_quadprog(spec: str) -> None:
     assert make_backend(spec).solve(singular_qp()).status is Status.FAILED
 
 
-@pytest.mark.parametrize("spec", ["daqp", "piqp", "piqp:sparse=true"])
+@pytest.mark.parametrize("spec", ["daqp", "daqp:c_api=false", "piqp", "piqp:sparse=true"])
 def test_singular_h_regularising_solvers(spec: str) -> None:
     """DAQP (proximal regularisation) and PIQP (proximal IPM) solve a singular H: a feasible
     point with a zero dual residual (the minimiser is not unique, the optimal value is)."""
@@ -292,7 +392,10 @@ def test_singular_h_regularising_solvers(spec: str) -> None:
     assert sol.status is Status.SOLVED and r.primal < 1e-8 and r.dual < 1e-6
 
 
-@pytest.mark.parametrize("spec", ["daqp:max_iter=1,warm_start=false", "piqp:max_iter=1"])
+@pytest.mark.parametrize(
+    "spec",
+    ["daqp:max_iter=1,warm_start=false", "daqp:max_iter=1,c_api=false", "piqp:max_iter=1"],
+)
 def test_iteration_limit(spec: str) -> None:
     qps, _, _ = qp_set("points")
     statuses = {make_backend(spec).solve(qp).status for qp in qps}
@@ -330,7 +433,7 @@ def test_quadprog_status_map() -> None:
 
 
 def test_options() -> None:
-    assert set(REGISTRY["daqp"].options) == {"eps", "warm_start", "max_iter"}
+    assert set(REGISTRY["daqp"].options) == {"eps", "warm_start", "max_iter", "c_api"}
     assert set(REGISTRY["quadprog"].options) == set()
     assert set(REGISTRY["piqp"].options) == {"eps", "sparse", "max_iter"}
     assert set(REGISTRY["qpsolvers-naive"].options) == {"solver"}
@@ -349,7 +452,7 @@ def test_options() -> None:
     [
         ("qpsolvers:nosuch", qpsolvers.available_solvers),
         ("qpsolvers-naive:solver=nosuch", qpsolvers.available_solvers),
-        ("daqp:bogus=1", ["eps", "warm_start", "max_iter"]),
+        ("daqp:bogus=1", ["eps", "warm_start", "max_iter", "c_api"]),
         ("piqp:warm_start=true", ["eps", "sparse", "max_iter"]),
         ("quadprog:eps=1e-9", ["none"]),
         ("qpsolvers:quadprog:eps=1e-9", ["none"]),

@@ -378,25 +378,18 @@ def hand_qp(with_row: bool = True) -> QP:
     fields = {
         "H_blocks": np.array([[[2.0, 1.0], [1.0, 2.0]], [[3.0, 0.0], [0.0, 1.0]]]),
         "f": np.array([1.0, -1.0, 0.5, 2.0]),
-        "robot_i": robot_i,
-        "robot_j": robot_j,
-        "feature_i": np.array([2])[:m],
-        "feature_j": np.array([2])[:m],
+        "index": np.array([[0], [1], [2], [2], [0]])[:, :m],
         "h": np.array([0.5])[:m],
         "lb": np.array([-1.0, -2.0, -1.0, -1.0]),
         "ub": np.array([1.0, 1.0, 2.0, 1.0]),
-        "row_id": np.array([0])[:m],
         "candidates": np.array([[0, 1]]),
     }
+    two = np.arange(2)
+    fields["values"] = np.concatenate([a_i, a_j], axis=1).reshape(m, 4)
+    fields["columns"] = np.concatenate(
+        [2 * robot_i[:, None] + two, 2 * robot_j[:, None] + two], axis=1
+    ).reshape(m, 4)
     names = {f.name for f in dataclasses.fields(QP)}
-    if "values" in names:  # rows stored as (m, 4) nonzeros in (m, 4) columns
-        two = np.arange(2)
-        fields["values"] = np.concatenate([a_i, a_j], axis=1).reshape(m, 4)
-        fields["columns"] = np.concatenate(
-            [2 * robot_i[:, None] + two, 2 * robot_j[:, None] + two], axis=1
-        ).reshape(m, 4)
-    else:  # rows stored as the two (m, 2) pieces
-        fields["a_i"], fields["a_j"] = a_i, a_j
     assert set(fields) == names, names ^ set(fields)
     return QP(**fields)
 

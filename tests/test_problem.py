@@ -509,3 +509,30 @@ def test_q0_is_feasible_and_row_counts(spec: str, model: str) -> None:
     H, f, G, h, lb, ub, keys = Reference(sc).qp(sc.q0, 0.0)
     assert len(keys) == qp.m
     np.testing.assert_allclose(np.sort(qp.h), np.sort(h), rtol=0, atol=1e-13)
+
+
+def test_assembled_qp_is_a_plain_frozen_value(model: str) -> None:
+    """Builder.assemble fills the QP's fields without __init__: the same fields as QP(...) would
+    hold, frozen, and owned by this step (the kept row buffers and the next step's QP leave an
+    earlier QP untouched)."""
+    import dataclasses
+
+    sc = scenario.load("paper-encounter", ["safety.gain=1.0"], model)
+    b = Builder(sc)
+    qp, pose = b.assemble(sc.q0, 0.0)
+    assert set(vars(qp)) == {f.name for f in dataclasses.fields(QP)}
+    again = dataclasses.replace(qp)
+    for f in dataclasses.fields(QP):
+        np.testing.assert_array_equal(getattr(again, f.name), getattr(qp, f.name))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        qp.h = qp.h  # type: ignore[misc]
+    kept = {f.name: getattr(qp, f.name).copy() for f in dataclasses.fields(QP)}
+    points = pose.points.copy()
+    q = sc.q0 + 0.3
+    later, _ = b.assemble(q, 0.5)
+    assert later.m and not np.array_equal(later.f, qp.f)
+    for name, value in kept.items():
+        np.testing.assert_array_equal(getattr(qp, name), value)
+    np.testing.assert_array_equal(pose.points, points)
+    assert qp.H_blocks.shape == (sc.n_robots, 2, 2) and qp.values.shape == (qp.m, 4)
+    assert qp.row_id.shape == qp.robot_i.shape == (qp.m,)

@@ -79,7 +79,7 @@ def make_backend(spec: str, **overrides: object) -> Backend:
 
 def _register_all() -> None:
     """Import every backend module of this package (each registers its classes on import)."""
-    helpers = {"base", "patterns", "reference", "rnn_kernel"}
+    helpers = {"base", "daqp_capi", "patterns", "reference", "rnn_kernel"}
     for info in pkgutil.iter_modules(__path__):
         if info.name not in helpers:
             importlib.import_module(f"{__name__}.{info.name}")

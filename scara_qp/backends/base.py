@@ -24,7 +24,7 @@ class Status(StrEnum):
     TRACKING = "tracking"  # the rnn in tracking mode: its state after dt, not a converged answer
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Solution:
     """One solve's answer. x (n,) [rad/s]; z (m,) >= 0 duals of G x <= h; z_box (n,) box duals
     signed z_ub - z_lb, so that H x + f + G^T z + z_box = 0 at optimum; solver_time [s] is the

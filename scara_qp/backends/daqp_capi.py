@@ -1,0 +1,125 @@
+"""DAQP's C entry point daqp_quadprog, called through ctypes on buffers kept between steps.
+
+daqp.solve (the Cython wrapper) spends about 3 us of each call parsing its 22 arguments and
+making fresh arrays, around a solve that takes DAQP under 1 us at N = 3. The extension module
+exports daqp_quadprog(result, problem, settings); called on structs whose pointers never change,
+all that is left around the solve is one ctypes call. The struct layouts are daqp 0.11's:
+
+    DAQPProblem   int n, m, ms; double *H, *f, *A, *bupper, *blower; int *sense, *break_points;
+                  int nh, problem_type
+    DAQPSettings  double primal_tol, dual_tol, zero_tol, pivot_tol, progress_tol;
+                  int cycle_tol, iter_limit; ... (filled by daqp_default_settings)
+    DAQPResult    double *x, *lam, fval, soft_slack; int exitflag, iter, nodes;
+                  double solve_time, setup_time
+
+`load` returns None, and the daqp backend uses daqp.solve, unless daqp is 0.11.x, exports both
+functions, its default settings read back where this layout puts them, and two check QPs
+(one solved, one stopped by iter_limit) give daqp.solve's answers bit for bit.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from importlib import metadata
+
+import numpy as np
+
+# Offsets in the layouts above: settings as float64 / int32 words, result as int32 / float64.
+PRIMAL_TOL, DUAL_TOL, ITER_LIMIT = 0, 1, 11
+EXITFLAG, ITER, SOLVE_TIME, SETUP_TIME = 8, 9, 6, 7
+# Struct buffers are larger than the structs, so a field a patch release appends stays in them.
+WORDS = 64
+
+
+class Direct:
+    """One DAQP problem and result over kept arrays: H (n, n), f (n,), A (rows, n) storage,
+    bupper, blower, sense (n + rows,); solve(m) solves with the first m rows of A."""
+
+    def __init__(self, quadprog, settings: np.ndarray, *arrays: np.ndarray) -> None:
+        H, f, A, bupper, blower, sense = arrays
+        n = f.shape[0]
+        self._arrays = arrays  # the structs point into these: keep them alive
+        self.x, self.lam = np.zeros(n), np.zeros(bupper.shape[0])
+        self.problem = np.zeros(WORDS, dtype=np.int64)
+        self._ints = self.problem.view(np.int32)
+        self._ints[0], self._ints[2] = n, n  # n variables, n simple bounds (the box)
+        self.problem[2:8] = [a.ctypes.data for a in arrays]
+        self.result = np.zeros(WORDS)
+        self.result.view(np.int64)[:2] = self.x.ctypes.data, self.lam.ctypes.data
+        self._result_ints = self.result.view(np.int32)
+        self.settings = settings
+        self._call = functools.partial(
+            quadprog, self.result.ctypes.data, self.problem.ctypes.data, settings.ctypes.data
+        )
+
+    def solve(self, m: int) -> tuple[np.ndarray, np.ndarray, int, int, float]:
+        """(x (n,), lam (n + m,), exitflag, iterations, solve + setup time [s]), fresh arrays."""
+        n = self.x.shape[0]
+        self._ints[1] = n + m
+        self._call()
+        ints, own = self._result_ints, self.result.item(SOLVE_TIME) + self.result.item(SETUP_TIME)
+        return self.x.copy(), self.lam[: n + m].copy(), ints.item(EXITFLAG), ints.item(ITER), own
+
+
+class API:
+    """The two exported functions and DAQP's default settings."""
+
+    def __init__(self, lib: ctypes.CDLL) -> None:
+        self.quadprog = lib.daqp_quadprog
+        self.quadprog.argtypes, self.quadprog.restype = [ctypes.c_void_p] * 3, ctypes.c_int
+        fill = lib.daqp_default_settings
+        fill.argtypes, fill.restype = [ctypes.c_void_p], None
+        self.defaults = np.zeros(WORDS)
+        fill(self.defaults.ctypes.data)
+
+    def settings(self, eps: float | None, max_iter: int | None) -> np.ndarray:
+        """A settings struct: the defaults, eps as primal_tol and dual_tol, max_iter as
+        iter_limit (the translation of daqp.daqp_settings)."""
+        s = self.defaults.copy()
+        if eps is not None:
+            s[PRIMAL_TOL] = s[DUAL_TOL] = eps
+        if max_iter is not None:
+            s.view(np.int32)[ITER_LIMIT] = max_iter
+        return s
+
+    def direct(self, settings: np.ndarray, *arrays: np.ndarray) -> Direct:
+        return Direct(self.quadprog, settings, *arrays)
+
+
+@functools.cache
+def load() -> API | None:
+    """The checked C API of the installed daqp, or None (see the module docstring)."""
+    try:
+        import daqp
+
+        if not metadata.version("daqp").startswith("0.11."):
+            return None
+        api = API(ctypes.CDLL(daqp.__file__))
+    except (ImportError, OSError, AttributeError, metadata.PackageNotFoundError):
+        return None
+    d = api.defaults
+    if (d[PRIMAL_TOL], d[DUAL_TOL], d.view(np.int32)[ITER_LIMIT]) != (1e-6, 1e-12, 10000):
+        return None
+    return api if _agrees(api, daqp.solve) else None
+
+
+def _agrees(api: API, solve) -> bool:
+    """A 6-variable QP with 4 rows, 2 of them binding (3 iterations), solved by both paths:
+    default settings, then iter_limit = 1 (DAQP stops early). Same x, exitflag and iterations,
+    and the same lam where DAQP defines it (an optimal exit)."""
+    rng = np.random.default_rng(7)
+    n, m = 6, 4
+    R = rng.normal(size=(n, n))
+    H, f, A = R @ R.T + np.eye(n), rng.normal(size=n), rng.normal(size=(m, n))
+    bu = np.concatenate([np.full(n, 0.5), 0.1 * rng.normal(size=m)])
+    bl = np.concatenate([np.full(n, -0.5), np.full(m, -1e30)])
+    sense = np.zeros(n + m, dtype=np.intc)
+    for limit in (None, 1):
+        x, _, flag, info = solve(H, f, A, bu, bl, sense, **({"iter_limit": limit} if limit else {}))
+        direct = api.direct(api.settings(None, limit), H, f, A, bu, bl, sense.copy())
+        x2, lam2, flag2, its2, _ = direct.solve(m)
+        same = np.array_equal(x, x2) and (flag < 0 or np.array_equal(info["lam"], lam2))
+        if not (same and flag == flag2 and info["iterations"] == its2):
+            return False
+    return True

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from scara_qp.backends import make_backend, timed_solve
-from scara_qp.clearance import metric_pairs
+from scara_qp.clearance import metric_pairs, pair_gaps
 from scara_qp.kkt import residuals, violation_and_active
 from scara_qp.problem import Builder
 from scara_qp.simulate import simulate
@@ -144,11 +144,11 @@ def step_target(rounds: int, warmup: int = 100) -> dict:
 
 def daqp_pieces(qps: list, dt: float) -> dict:
     """The package's DAQP backend taken apart on fresh copies of a QP sequence (as a closed
-    loop hands them over): the whole timed solve; `prepare`, the compiled call that writes dense
-    H, f, G, the bounds and the warm start (sense) into the kept buffers; the DAQP call on what
-    prepare wrote for each step (the C function through ctypes, with the copies of x and lam);
-    DAQP's own time; the rest (statuses, the Solution, the timing wrapper). For comparison,
-    daqp.solve (the c_api=false path) on the same arguments, copied."""
+    loop hands them over): the whole timed solve; `prepare`, the compiled call that writes H, f,
+    A, the bounds and the warm start (sense) into the kept buffers (structured form: see the
+    backend); the DAQP call on what prepare wrote for each step (the C function through ctypes);
+    DAQP's own time; the rest (x, z, z_box mapped back, the Solution, the timing wrapper). For
+    comparison, daqp.solve (the c_api=false path) on the same arguments, copied."""
     import daqp
 
     be = make_backend("daqp")
@@ -156,19 +156,20 @@ def daqp_pieces(qps: list, dt: float) -> dict:
     calls, sols, direct_ns = [], [], []
     clock = time.perf_counter_ns
     for qp in qps:
-        args = be.prepare(fresh(qp))
+        structured, args = be.prepare(fresh(qp))
         calls.append(tuple(a.copy() for a in args))
-        if be._direct is not None:  # time the C call on this step's inputs, then really solve
+        if be.path == "c_api":  # time the C call on this step's inputs, then really solve
+            direct = be._direct[structured]
             t0 = clock()
-            be._direct.solve(qp.m)
+            direct.solve(qp.n + qp.m)
             direct_ns.append(clock() - t0)
         sols.append(timed_solve(be, fresh(qp))[0])
     be = make_backend("daqp")
     be.start(dt)
     total, prep, call, wrapper = (
         f"daqp backend solve (timed_solve; DAQP called by {be.path})",
-        "  prepare: one compiled call, dense H, f, G, bounds, sense (warm start)",
-        "  daqp_quadprog through ctypes, copies of x and lam",
+        "  prepare: one compiled call, H, f, A, bounds, sense (warm start)",
+        "  daqp_quadprog through ctypes",
         "  (for comparison: daqp.solve on the same arguments, the c_api=false path)",
     )
     out: dict = {}
@@ -179,7 +180,9 @@ def daqp_pieces(qps: list, dt: float) -> dict:
     out["    of which DAQP's own time"] = float(np.median(own)) * 1e6 if own else None
     parts = [out[k] for k in (total, prep, call)]
     if None not in parts:
-        out["  rest: status, Solution, timing wrapper"] = parts[0] - sum(parts[1:])
+        out["  rest: x, z, z_box from DAQP's answer, Solution, timing wrapper"] = parts[0] - sum(
+            parts[1:]
+        )
     piece(out, wrapper, daqp.solve, calls)
     return out
 
@@ -217,9 +220,10 @@ def step_anatomy(ref, every: int = 5) -> dict:
     be.start(sc.dt)
     sols = [be.solve(fresh(qp)) for qp in qps]
     S, pairs = len(states), metric_pairs(sc.arms)
+    gaps = pair_gaps(sc.arms, pairs)
     logs = (np.zeros((S, *sc.q0.shape)), np.zeros((S, sc.q0.size)), np.zeros((S, *sc.q0.shape)))
     advance = [
-        (s.x, qp.lb, qp.ub, sc.dt, pose.points, pairs, k, *logs)
+        (s.x, qp.lb, qp.ub, sc.dt, pose.points, pairs, gaps, k, *logs)
         for k, (s, (qp, pose)) in enumerate(zip(sols, built, strict=True))
     ]
     piece(out, "_advance: clip, Euler, logs, distances (compiled)", lambda: sim._advance,

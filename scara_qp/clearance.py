@@ -32,16 +32,26 @@ def pairs_within(arms: Arms, gap: float | np.ndarray) -> np.ndarray:
 
 
 def metric_pairs(arms: Arms) -> np.ndarray:
-    """The robot pairs that can hold the minimum distance: a pair whose discs' gap exceeds the
-    largest possible distance of the closest-possible pair never does. Static, exact."""
+    """The robot pairs that can hold the minimum distance, closest discs first (by pair_gaps): a
+    pair whose discs' gap exceeds the largest possible distance of the closest-possible pair
+    never does. Static, exact."""
     if arms.n < 2:
         return np.zeros((0, 2), dtype=int)
     i, j = np.triu_indices(arms.n, k=1)
     centre = np.linalg.norm(arms.bases[i] - arms.bases[j], axis=1)
     upper = centre + arms.reach[i] + arms.reach[j]
     lower = centre - arms.reach[i] - arms.reach[j]
-    keep = lower <= upper.min()
+    keep = np.flatnonzero(lower <= upper.min())
+    keep = keep[np.argsort(lower[keep], kind="stable")]
     return np.stack([i[keep], j[keep]], axis=1)
+
+
+def pair_gaps(arms: Arms, pairs: np.ndarray) -> np.ndarray:
+    """(M,) [m] the smallest distance any point of robot i can have from any point of robot j,
+    for the pairs (M, 2): base distance minus both reaches (negative where the discs overlap).
+    A lower bound on every critical-point and link distance of the pair, whatever q."""
+    i, j = pairs[:, 0], pairs[:, 1]
+    return np.linalg.norm(arms.bases[i] - arms.bases[j], axis=1) - arms.reach[i] - arms.reach[j]
 
 
 @njit
@@ -73,9 +83,14 @@ def _pair_distances(P, pairs, points, links):
 
 
 @njit
-def _min_distances(P, pairs):
+def _min_distances(P, pairs, gaps):
+    """(d_min, minimum link distance) [m] over the pairs (M, 2) at critical points P; pairs
+    sorted by their gaps (M,) (pair_gaps, or -inf for none known): the scan stops at the first
+    pair whose gap is no smaller than both minima found, since no later pair can beat them."""
     dp, dl = np.inf, np.inf
     for p in range(pairs.shape[0]):
+        if gaps[p] >= dp and gaps[p] >= dl:
+            break
         i, j = pairs[p, 0], pairs[p, 1]
         for k in range(9):
             dp = min(dp, _point_distance(P, i, k // 3, j, k % 3))
@@ -92,10 +107,15 @@ def pair_distances(pose: Pose, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return points, links
 
 
-def min_distances(pose: Pose, pairs: np.ndarray, link_radius: float) -> tuple[float, float]:
+def min_distances(
+    pose: Pose, pairs: np.ndarray, link_radius: float, gaps: np.ndarray | None = None
+) -> tuple[float, float]:
     """The paper's d_min (minimum critical-point distance between robots) and the minimum link
-    clearance (segment distance minus 2 link_radius) [m]; inf for fewer than two robots."""
-    dp, dl = _min_distances(pose.points, pairs)
+    clearance (segment distance minus 2 link_radius) [m] over the pairs (M, 2); inf for fewer
+    than two robots. With gaps (pair_gaps of pairs sorted by them, as metric_pairs gives), the
+    scan stops where no later pair can be closer."""
+    gaps = np.full(len(pairs), -np.inf) if gaps is None else gaps
+    dp, dl = _min_distances(pose.points, pairs, gaps)
     return dp, dl - 2.0 * link_radius
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from .backends import Backend, Status, timed_solve
 from .backends.reference import reference_solve
-from .clearance import _min_distances, metric_pairs
+from .clearance import _min_distances, metric_pairs, pair_gaps
 from .fallback import relaxed_solve
 from .jit import njit
 from .kkt import residuals, violation_and_active
@@ -90,6 +90,7 @@ def simulate(
     N, n, dt = sc.n_robots, 2 * sc.n_robots, sc.dt
     builder = Builder(sc)
     pairs = metric_pairs(sc.arms)
+    gaps = pair_gaps(sc.arms, pairs)
     rec = {k: np.zeros(S) for k in Trace.__dataclass_fields__ if k in _SCALAR_FIELDS}
     for k in ("build_ns", "solve_ns", "step_ns", "iterations", "rows", "active", "fallback"):
         rec[k] = np.zeros(S, dtype=np.int64)
@@ -109,7 +110,7 @@ def simulate(
         x, fb = sol.x, 0
         if not (sol.status in USABLE and _is_command(x, n)):
             x = _NAN
-        logs = (dt, pose.points, pairs, k, q_log, dq_log, ee_log)
+        logs = (dt, pose.points, pairs, gaps, k, q_log, dq_log, ee_log)
         ok, d_point, d_link = _advance(x, qp.lb, qp.ub, *logs)
         if not ok:
             x, fb = _fallback(qp, backend)
@@ -176,11 +177,11 @@ def _is_command(x, n: int) -> bool:
 
 
 @njit
-def _advance(x, lb, ub, dt, P, pairs, k, q_log, dq_log, ee_log):
+def _advance(x, lb, ub, dt, P, pairs, gaps, k, q_log, dq_log, ee_log):
     """Apply x (n,) for step k: dq_log[k] = x clipped to [lb, ub], q_log[k + 1] = q_log[k] +
     dt dq_log[k] (explicit Euler; none after the last step), ee_log[k] from the critical points
     P (N, 3, 2). Returns (False, nan, nan) and writes nothing if x is not n finite numbers, else
-    (True, d_min, the minimum link distance) of the robot pairs at P [m]."""
+    (True, d_min, the minimum link distance) of the robot pairs (sorted by their gaps) at P [m]."""
     n = lb.shape[0]
     if x.shape[0] != n:
         return False, np.nan, np.nan
@@ -195,7 +196,7 @@ def _advance(x, lb, ub, dt, P, pairs, k, q_log, dq_log, ee_log):
             ee_log[k, r, c] = P[r, 2, c]
             if not last:
                 q_log[k + 1, r, c] = q_log[k, r, c] + dt * dq_log[k, 2 * r + c]
-    d_point, d_link = _min_distances(P, pairs)
+    d_point, d_link = _min_distances(P, pairs, gaps)
     return True, d_point, d_link
 
 

@@ -19,6 +19,7 @@ from scara_qp.backends.qpsolvers import make_qpsolvers_backend
 from scara_qp.errors import BackendError
 from scara_qp.kkt import residuals
 from scara_qp.problem import QP, Builder
+from scara_qp.scenario import MODELS
 
 qpsolvers = pytest.importorskip("qpsolvers")
 
@@ -286,7 +287,7 @@ def test_daqp_sense_warm_start_is_dual_start() -> None:
     import daqp
 
     qps = contact_loop()
-    backend = make_backend("daqp:c_api=false")
+    backend = make_backend("daqp:c_api=false,structured=false")
     prev = None
     for qp in qps:
         sol = backend.solve(qp)
@@ -299,6 +300,27 @@ def test_daqp_sense_warm_start_is_dual_start() -> None:
         x, _, _, info = daqp.solve(qp.H, qp.f, qp.G, bu, bl, **kw)
         assert np.array_equal(sol.x, x) and sol.iterations == info["iterations"]
         prev = (qp, sol)
+
+
+def test_daqp_structured_form_is_the_same_qp() -> None:
+    """The structured form (y = R x, identity Hessian) gives the dense form's answer to rounding,
+    x and every multiplier, step by step along the contact loop (rows active) and on the contact
+    QP sets (box bounds active too); a singular block (regularization 0, straight elbow) makes
+    that step dense."""
+    qps = contact_loop() + [qp for model in MODELS for qp in qp_set(model)[0]]
+    structured, dense = make_backend("daqp"), make_backend("daqp:structured=false")
+    active = box = 0
+    for qp in qps:
+        assert structured.prepare(qp)[0] and not dense.prepare(qp)[0]
+        a, b = structured.solve(qp), dense.solve(qp)
+        assert a.status is b.status is Status.SOLVED
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(a.z, b.z, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.z_box, b.z_box, rtol=0, atol=1e-9)
+        active, box = active + bool((a.z > 0).any()), box + bool(a.z_box.any())
+    assert active >= 80 and box >= 30, (active, box)
+    singular = singular_qp()
+    assert not make_backend("daqp").prepare(singular)[0]
 
 
 def test_daqp_c_api_refused(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -433,7 +455,7 @@ def test_quadprog_status_map() -> None:
 
 
 def test_options() -> None:
-    assert set(REGISTRY["daqp"].options) == {"eps", "warm_start", "max_iter", "c_api"}
+    assert set(REGISTRY["daqp"].options) == {"eps", "warm_start", "max_iter", "structured", "c_api"}
     assert set(REGISTRY["quadprog"].options) == set()
     assert set(REGISTRY["piqp"].options) == {"eps", "sparse", "max_iter"}
     assert set(REGISTRY["qpsolvers-naive"].options) == {"solver"}
@@ -452,7 +474,7 @@ def test_options() -> None:
     [
         ("qpsolvers:nosuch", qpsolvers.available_solvers),
         ("qpsolvers-naive:solver=nosuch", qpsolvers.available_solvers),
-        ("daqp:bogus=1", ["eps", "warm_start", "max_iter", "c_api"]),
+        ("daqp:bogus=1", ["eps", "warm_start", "max_iter", "structured", "c_api"]),
         ("piqp:warm_start=true", ["eps", "sparse", "max_iter"]),
         ("quadprog:eps=1e-9", ["none"]),
         ("qpsolvers:quadprog:eps=1e-9", ["none"]),

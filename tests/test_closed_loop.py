@@ -95,26 +95,27 @@ def test_advance_applies_clipped_command_and_records() -> None:
     """simulate's compiled step end against numpy: clip to the box, explicit Euler into the next
     row, the end effectors, the two distances; nothing written for a non-finite or mis-sized x,
     no row past the last."""
-    from scara_qp.clearance import metric_pairs, min_distances
+    from scara_qp.clearance import metric_pairs, min_distances, pair_gaps
     from scara_qp.simulate import _advance
 
     sc = scenario.load("paper-encounter")
     pose, pairs = sc.arms.forward(sc.q0), metric_pairs(sc.arms)
+    pairs = (pairs, pair_gaps(sc.arms, pairs))
     lb, ub, S, n = -sc.qdot_max, sc.qdot_max, 3, sc.q0.size
     x = np.random.default_rng(3).normal(scale=2.0, size=n)
     assert (np.abs(x) > ub).any()
     logs = [np.zeros((S, *sc.q0.shape)), np.zeros((S, n)), np.zeros((S, *sc.q0.shape))]
     logs[0][1] = sc.q0
-    ok, d_point, d_link = _advance(x, lb, ub, sc.dt, pose.points, pairs, 1, *logs)
+    ok, d_point, d_link = _advance(x, lb, ub, sc.dt, pose.points, *pairs, 1, *logs)
     clipped = np.clip(x, lb, ub)
     assert ok and np.array_equal(logs[1][1], clipped)
     np.testing.assert_array_equal(logs[0][2], sc.q0 + sc.dt * clipped.reshape(-1, 2))
     np.testing.assert_array_equal(logs[2][1], pose.end_effector)
-    expected = min_distances(pose, pairs, 0.0)
+    expected = min_distances(pose, pairs[0], 0.0)
     assert (d_point, d_link) == expected
     before = [a.copy() for a in logs]
     for bad in (np.where(np.arange(n) == 2, np.nan, x), np.full(n, np.inf), x[:-1]):
-        assert _advance(bad, lb, ub, sc.dt, pose.points, pairs, 0, *logs)[0] is False
+        assert _advance(bad, lb, ub, sc.dt, pose.points, *pairs, 0, *logs)[0] is False
     assert all(np.array_equal(a, b) for a, b in zip(logs, before, strict=True))
-    ok, *_ = _advance(x, lb, ub, sc.dt, pose.points, pairs, S - 1, *logs)  # the last step
+    ok, *_ = _advance(x, lb, ub, sc.dt, pose.points, *pairs, S - 1, *logs)  # the last step
     assert ok and np.array_equal(logs[0], before[0])

@@ -359,6 +359,34 @@ def test_min_distances_straight_arms_facing(offset: float) -> None:
     assert clearance == pytest.approx(np.hypot(0.1, offset) - 0.04, abs=1e-12)
 
 
+@pytest.mark.parametrize("name", ["grid-16", "line-32", "grid-64"])
+def test_min_distances_pruned_scan_is_exact(name: str) -> None:
+    """The gaps are lower bounds of each pair's distances, and the scan that stops on them
+    returns the brute-force minima over every robot pair, on random configurations."""
+    from scara_qp import scenario
+    from scara_qp.clearance import pair_gaps
+
+    sc = scenario.load(name)
+    arms, rng = sc.arms, np.random.default_rng(11)
+    pairs = metric_pairs(arms)
+    gaps = pair_gaps(arms, pairs)
+    assert np.all(np.diff(gaps) >= 0)
+    every = np.stack(np.triu_indices(arms.n, k=1), axis=1)
+    for _ in range(20):
+        pose = arms.forward(sc.q0 + rng.uniform(-1.0, 1.0, size=sc.q0.shape))
+        points, links = pair_distances(pose, every)
+        brute = (points.min(), links.min() - 0.02)
+        assert min_distances(pose, pairs, 0.01, gaps) == brute
+        assert min_distances(pose, pairs, 0.01) == brute
+        lower = (
+            gaps[:, None]
+            <= np.stack([points.min(1), links.min(1)], 1)[
+                [np.flatnonzero((every == p).all(1))[0] for p in pairs]
+            ]
+        )
+        assert lower.all()
+
+
 def test_min_distances_single_robot_is_inf() -> None:
     arms = Arms(np.array([[0.0, 0.0]]), np.array([[0.3, 0.25]]))
     pose = arms.forward(np.zeros((1, 2)))

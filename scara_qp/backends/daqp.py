@@ -1,18 +1,28 @@
 """DAQP (dual active set, dense) on the rows present this step, warm started by row id.
 
-Each step hands DAQP the box as simple bounds (the first n entries of bupper/blower) and only the
-barrier rows the builder kept (m, usually far fewer than the candidate rows), as dense H and G.
+Each step hands DAQP only the barrier rows the builder kept (m, usually far fewer than the
+candidate rows). DAQP factors its Hessian densely in its setup, O(n^3), which dominates at large N
+(5.6 ms of 5.5 ms at grid-128), though H is block diagonal. So by default (structured) the QP goes
+to DAQP in the variables y = R x, R = blockdiag(R_i) with H_i = R_i^T R_i the Cholesky factor of
+each robot's 2 x 2 block: then H = I, which DAQP recognises as diagonal, f becomes R^-T f, every
+row keeps its 4 nonzeros, and of each robot's box the second joint's bound stays a simple bound
+(r11 lb <= y_i1 <= r11 ub) while the first joint's becomes a general row (x_i0 = y_i0 / r00 -
+r01 / (r00 r11) y_i1). The answer is mapped back: x = R^-1 y, the same multipliers for the same
+constraints (a simple bound's scaled by r11). A step whose blocks are not positive definite
+(regularization 0 with a straight elbow) goes dense, as does every step with structured=false:
+dense H, the box as n simple bounds.
+
 With warm_start, the previous step's multipliers, mapped to this step's rows through the stable
 row ids, seed DAQP's working set through its sense argument (the bits daqp.solve's dual_start
-would set, without its per-call copies): a row culled since drops out, a row new this step starts
-inactive. H, G and the bounds go into buffers kept between steps, written by one compiled call.
-A fixed workspace over all candidate rows was measured slower: DAQP's Model.update
-refactors every candidate row each step (31x slower at N = 32, bench/).
+would set from them): a row culled since drops out, a row new this step starts inactive. All
+inputs go into buffers kept between steps, written by one compiled call. With c_api (default)
+DAQP's C function is called on them directly (daqp_capi), else daqp.solve. A fixed workspace over
+all candidate rows was measured slower: DAQP's Model.update refactors every candidate row each
+step (31x slower at N = 32, bench/).
 
-Multipliers: DAQP's lam (n + m,) satisfies H x + f + [I; G]^T lam = 0 with lam > 0 at an upper
-bound and lam < 0 at a lower one, so z_box = lam[:n] (= z_ub - z_lb) and z = lam[n:].
-
-solver_time is DAQP's info["solve_time"] + info["setup_time"] (its setup includes the LDP
+Multipliers: DAQP's lam satisfies H x + f + A^T lam = 0 over its constraints (simple bounds
+first) with lam > 0 at an upper bound and lam < 0 at a lower one, so z_box (= z_ub - z_lb) and z
+are read off it. solver_time is DAQP's solve_time + setup_time (setup includes the LDP
 transform of the rows).
 """
 
@@ -28,6 +38,7 @@ from . import daqp_capi, register
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
 
 DAQP_INF = 1e30  # DAQP treats bounds at or beyond this as absent
+_COLD = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))  # no warm start
 
 # Every DAQP exit flag (daqp 0.11, api.h DAQP_EXIT_*).
 STATUS = {
@@ -64,6 +75,12 @@ class DAQP(Backend):
         "eps": EPS,
         "warm_start": WARM,
         "max_iter": Option(int, None, "active-set iteration limit (None: DAQP's 10000)", low=1),
+        "structured": Option(
+            bool,
+            True,
+            "solve in y = R x, R the per-robot Cholesky factor of H, so DAQP's Hessian is the "
+            "identity (no dense n^3 factorisation); false: dense H",
+        ),
         "c_api": Option(
             bool,
             True,
@@ -76,10 +93,12 @@ class DAQP(Backend):
         eps, max_iter = self.settings["eps"], self.settings["max_iter"]
         self._kwargs = daqp_settings(eps, max_iter)
         self._api = daqp_capi.load() if self.settings["c_api"] else None
-        self._direct: daqp_capi.Direct | None = None
         self._candidates = -1  # R the buffers were made for
-        self._prev_ids = np.zeros(0, dtype=np.int64)  # (m,) last step's row ids
-        self._prev_lam = np.zeros(0)  # (n + m,) last step's multipliers, box first
+        self._forget()
+
+    def _forget(self) -> None:
+        """Drop the warm start: the last step's row ids (m,), z (m,) and z_box (n,)."""
+        self._prev = _COLD
 
     @property
     def path(self) -> str:
@@ -87,86 +106,161 @@ class DAQP(Backend):
         return "c_api" if self._api is not None else "daqp.solve"
 
     def _buffers(self, qp: QP) -> None:
-        """Kept inputs: H (n, n), f (n,), G storage for up to R rows, bounds and sense for n + R
-        entries (the box first, constant), and the multipliers by candidate row id (R,), kept
-        zero between steps. `_views[m]` holds the (G, bupper, blower, sense) views of m rows."""
+        """Kept inputs for n variables and up to R rows: f (n,), A storage for N + R rows, bounds
+        and sense for n + R constraints, the factors (N, 3) r00, r01, r11, both Hessians (dense
+        H, and I for the structured form), z by candidate row id (R,) kept zero between steps,
+        and with c_api one DAQP problem per form; `_views` caches daqp.solve's arguments per
+        (form, m)."""
         n, R = qp.n, qp.n_candidates
-        self._H, self._f, self._G = np.empty((n, n)), np.empty(n), np.empty(R * n)
+        N = n // 2
+        self._dense, self._eye, self._f = np.empty((n, n)), np.eye(n), np.empty(n)
+        self._A, self._fac = np.empty((N + R) * n), np.ones((N, 3))
         self._bu, self._bl = np.empty(n + R), np.full(n + R, -DAQP_INF)
-        self._bu[:n], self._bl[:n] = qp.ub, qp.lb
-        self._sense, self._lam_rows = np.zeros(n + R, dtype=np.intc), np.zeros(R)
-        self._views: dict[int, tuple[np.ndarray, ...]] = {}
-        self._candidates, self._prev_ids, self._prev_lam = R, np.zeros(0, np.int64), np.zeros(0)
+        self._sense, self._z_rows = np.zeros(n + R, dtype=np.intc), np.zeros(R)
+        self._views: dict[tuple[bool, int], tuple[np.ndarray, ...]] = {}
+        self._candidates, self._direct = R, {}
+        self._forget()
         if self._api is not None:
             settings = self._api.settings(self.settings["eps"], self.settings["max_iter"])
-            kept = (self._H, self._f, self._G, self._bu, self._bl, self._sense)
-            self._direct = self._api.direct(settings, *kept)
+            for structured, H, ms in ((True, self._eye, N), (False, self._dense, n)):
+                kept = (H, self._f, self._A, self._bu, self._bl, self._sense)
+                self._direct[structured] = self._api.direct(settings, ms, *kept)
 
-    def _views_for(self, n: int, m: int) -> tuple[np.ndarray, ...]:
-        views = (self._G[: m * n].reshape(m, n), self._bu[: n + m], self._bl[: n + m])
-        self._views[m] = views + (self._sense[: n + m],)
-        return self._views[m]
-
-    def prepare(self, qp: QP) -> tuple[np.ndarray, ...]:
-        """daqp.solve's positional arguments (H, f, A, bupper, blower, sense) for qp, written into
-        the kept buffers (valid until the next call) with the warm start in sense."""
-        n, m = qp.n, qp.m
-        if self._candidates != qp.n_candidates or self._H.shape[0] != n:
+    def _write(self, qp: QP) -> bool:
+        """Write this step's inputs into the kept buffers; whether it is in the structured form."""
+        if self._candidates != qp.n_candidates or self._f.shape[0] != qp.n:
             self._buffers(qp)
-        G, bu, bl, sense = self._views.get(m) or self._views_for(n, m)
-        warm = self.settings["warm_start"]
-        _inputs(qp.H_blocks, qp.f, qp.values, qp.columns, qp.h, qp.row_id, warm, self._prev_ids,
-                self._prev_lam, self._lam_rows, self._H, self._f, G, bu, sense)  # fmt: skip
-        return self._H, self._f, G, bu, bl, sense
+        ids, z, z_box = self._prev if self.settings["warm_start"] else _COLD
+        return _inputs(self.settings["structured"], qp.H_blocks, qp.f, qp.values, qp.columns,
+                       qp.h, qp.row_id, qp.lb, qp.ub, ids, z, z_box, self._z_rows, self._fac,
+                       self._dense, self._f, self._A, self._bu, self._bl, self._sense)  # fmt: skip
+
+    def prepare(self, qp: QP) -> tuple[bool, tuple[np.ndarray, ...]]:
+        """Whether this step is in the structured form, and daqp.solve's positional arguments
+        (H, f, A, bupper, blower, sense) for qp, written into the kept buffers (valid until the
+        next call) with the warm start in sense."""
+        structured = self._write(qp)
+        return structured, self._arguments(structured, qp.n, qp.m)
+
+    def _arguments(self, structured: bool, n: int, m: int) -> tuple[np.ndarray, ...]:
+        key = (structured, m)
+        if key not in self._views:
+            rows = m + (n // 2 if structured else 0)  # general rows: (joint-0 box rows,) barrier
+            H = self._eye if structured else self._dense
+            A, end = self._A[: rows * n].reshape(rows, n), n + m
+            self._views[key] = (H, self._f, A, self._bu[:end], self._bl[:end], self._sense[:end])
+        return self._views[key]
 
     def solve(self, qp: QP) -> Solution:
-        args = self.prepare(qp)
-        if self._direct is not None:
-            x, lam, flag, iterations, own = self._direct.solve(qp.m)
+        n, m = qp.n, qp.m
+        structured = self._write(qp)
+        if self._api is not None:
+            direct = self._direct[structured]
+            flag, iterations, own = direct.solve(n + m)
+            y, lam = direct.x, direct.lam
         else:
             import daqp
 
-            x, _, flag, info = daqp.solve(*args, **self._kwargs)
+            args = self._arguments(structured, n, m)
+            y, _, flag, info = daqp.solve(*args, **self._kwargs)
             lam, iterations = info["lam"], info["iterations"]
             own = info["solve_time"] + info["setup_time"]
         status = STATUS.get(flag, Status.FAILED)
         if flag < 0:  # (a non-finite x with a success flag is caught by the simulator)
-            self._prev_ids, self._prev_lam = self._prev_ids[:0], self._prev_lam[:0]
+            self._forget()
             return failed(qp, status, iterations)
-        self._prev_ids, self._prev_lam, n = qp.row_id, lam, qp.n
-        return Solution(x, lam[n:], lam[:n], status, iterations, own)
+        x, z, z_box = np.empty(n), np.empty(m), np.empty(n)
+        _recover(structured, self._fac, y, lam, x, z, z_box)
+        self._prev = (qp.row_id, z, z_box)
+        return Solution(x, z, z_box, status, iterations, own)
 
 
 @njit
-def _inputs(Hb, f_in, values, columns, h, row_id, warm, prev_ids, prev_lam, lam_rows, H, f, G, bu,
-            sense):  # fmt: skip
-    """Write DAQP's inputs for this step: dense H from its blocks, f, G (m, n) from the row pieces,
-    the rows' upper bounds after the box, and sense: the working set the previous multipliers
-    imply (what daqp.solve's dual_start does: active where |lam| > 1e-12, lower if negative),
-    mapped to this step's rows by row id; a row new this step starts inactive."""
-    n, m = H.shape[0], h.shape[0]
-    f[:] = f_in
-    H[:, :] = 0.0
+def _factor(Hb, fac):
+    """fac (N, 3) = r00, r01, r11 of each block's Cholesky factor [[r00, r01], [0, r11]]; False
+    if a block is not (numerically) positive definite."""
     for i in range(Hb.shape[0]):
-        for a in range(2):
-            for b in range(2):
-                H[2 * i + a, 2 * i + b] = Hb[i, a, b]
-    G[:, :] = 0.0
+        a, b, d = Hb[i, 0, 0], Hb[i, 0, 1], Hb[i, 1, 1]
+        if not (a > 0.0 and a * d - b * b > 1e-14 * (a * a + d * d)):
+            return False
+        r00 = np.sqrt(a)
+        r01 = b / r00
+        fac[i, 0], fac[i, 1], fac[i, 2] = r00, r01, np.sqrt(d - r01 * r01)
+    return True
+
+
+@njit
+def _inputs(structured, Hb, f_in, values, columns, h, row_id, lb, ub, ids, z, z_box, z_rows,
+            fac, H, f, A, bu, bl, sense):  # fmt: skip
+    """Write DAQP's inputs for this step into the kept buffers (A flat, row-major (rows, n);
+    bu, bl, sense over all constraints, simple bounds first), structured if asked and every
+    block is positive definite, else dense (see the module docstring); returns which. sense is
+    the working set the previous step's multipliers imply (what daqp.solve's dual_start does:
+    active where |lam| > 1e-12, lower if negative), rows mapped by id; a new row starts
+    inactive."""
+    N, m = Hb.shape[0], h.shape[0]
+    n = 2 * N
+    structured = structured and _factor(Hb, fac)
+    rows = m + (N if structured else 0)
+    A[: rows * n] = 0.0
+    if structured:  # variables: y_i1 (the simple bounds) for every robot, then y_i0
+        for i in range(N):
+            r00, r01, r11 = fac[i, 0], fac[i, 1], fac[i, 2]
+            g0 = f_in[2 * i] / r00
+            f[i], f[N + i] = (f_in[2 * i + 1] - r01 * g0) / r11, g0
+            bu[i], bl[i] = r11 * ub[2 * i + 1], r11 * lb[2 * i + 1]
+            bu[N + i], bl[N + i] = ub[2 * i], lb[2 * i]
+            A[i * n + N + i], A[i * n + i] = 1.0 / r00, -r01 / (r00 * r11)
+        for r in range(m):
+            row = (N + r) * n
+            for half in range(2):
+                k = columns[r, 2 * half] // 2
+                a0, a1 = values[r, 2 * half], values[r, 2 * half + 1]
+                r00, r01, r11 = fac[k, 0], fac[k, 1], fac[k, 2]
+                A[row + N + k] += a0 / r00
+                A[row + k] += (a1 - a0 * r01 / r00) / r11
+    else:  # dense H, the box as n simple bounds, the rows as they are
+        f[:] = f_in
+        H[:, :] = 0.0
+        for i in range(N):
+            for a in range(2):
+                for b in range(2):
+                    H[2 * i + a, 2 * i + b] = Hb[i, a, b]
+        bu[:n], bl[:n] = ub, lb
+        for r in range(m):
+            for c in range(4):
+                A[r * n + columns[r, c]] = values[r, c]
+    bu[n : n + m] = h
+    sense[: n + m] = 0
+    if z_box.shape[0] == 0:
+        return structured
+    for i in range(N):  # the box: (structured) simple bound on joint 1, row for joint 0
+        first, second = (N + i, i) if structured else (2 * i, 2 * i + 1)
+        sense[first], sense[second] = _active(z_box[2 * i]), _active(z_box[2 * i + 1])
+    for r in range(ids.shape[0]):
+        z_rows[ids[r]] = z[r]
     for r in range(m):
-        bu[n + r] = h[r]
-        for c in range(4):
-            G[r, columns[r, c]] = values[r, c]
-    sense[:] = 0
-    if not warm or prev_lam.shape[0] == 0:
+        sense[n + r] = _active(z_rows[row_id[r]])
+    for r in range(ids.shape[0]):
+        z_rows[ids[r]] = 0.0
+    return structured
+
+
+@njit
+def _recover(structured, fac, y, lam, x, z, z_box):
+    """x (n,), z (m,), z_box (n,) from DAQP's y (n,) and lam (n + m,); see the module docstring."""
+    N, n = fac.shape[0], y.shape[0]
+    for r in range(z.shape[0]):
+        z[r] = lam[n + r]
+    if not structured:
+        x[:] = y
+        z_box[:] = lam[:n]
         return
-    for r in range(prev_ids.shape[0]):
-        lam_rows[prev_ids[r]] = prev_lam[n + r]
-    for i in range(n):
-        sense[i] = _active(prev_lam[i])
-    for r in range(m):
-        sense[n + r] = _active(lam_rows[row_id[r]])
-    for r in range(prev_ids.shape[0]):
-        lam_rows[prev_ids[r]] = 0.0
+    for i in range(N):
+        r00, r01, r11 = fac[i, 0], fac[i, 1], fac[i, 2]
+        x[2 * i + 1] = y[i] / r11
+        x[2 * i] = (y[N + i] - r01 * x[2 * i + 1]) / r00
+        z_box[2 * i], z_box[2 * i + 1] = lam[N + i], r11 * lam[i]
 
 
 @njit

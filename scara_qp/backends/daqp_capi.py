@@ -34,16 +34,17 @@ WORDS = 64
 
 class Direct:
     """One DAQP problem and result over kept arrays: H (n, n), f (n,), A (rows, n) storage,
-    bupper, blower, sense (n + rows,); solve(m) solves with the first m rows of A."""
+    bupper, blower, sense (ms + rows,), the first ms of them simple bounds on x[:ms].
+    solve(m) solves with the first m - ms rows of A into x (n,) and lam (m,)."""
 
-    def __init__(self, quadprog, settings: np.ndarray, *arrays: np.ndarray) -> None:
+    def __init__(self, quadprog, settings: np.ndarray, ms: int, *arrays: np.ndarray) -> None:
         H, f, A, bupper, blower, sense = arrays
         n = f.shape[0]
         self._arrays = arrays  # the structs point into these: keep them alive
         self.x, self.lam = np.zeros(n), np.zeros(bupper.shape[0])
         self.problem = np.zeros(WORDS, dtype=np.int64)
         self._ints = self.problem.view(np.int32)
-        self._ints[0], self._ints[2] = n, n  # n variables, n simple bounds (the box)
+        self._ints[0], self._ints[2] = n, ms
         self.problem[2:8] = [a.ctypes.data for a in arrays]
         self.result = np.zeros(WORDS)
         self.result.view(np.int64)[:2] = self.x.ctypes.data, self.lam.ctypes.data
@@ -53,13 +54,13 @@ class Direct:
             quadprog, self.result.ctypes.data, self.problem.ctypes.data, settings.ctypes.data
         )
 
-    def solve(self, m: int) -> tuple[np.ndarray, np.ndarray, int, int, float]:
-        """(x (n,), lam (n + m,), exitflag, iterations, solve + setup time [s]), fresh arrays."""
-        n = self.x.shape[0]
-        self._ints[1] = n + m
+    def solve(self, m: int) -> tuple[int, int, float]:
+        """(exitflag, iterations, solve + setup time [s]) with m constraints in all; the answer
+        is in x and lam[:m] until the next call."""
+        self._ints[1] = m
         self._call()
         ints, own = self._result_ints, self.result.item(SOLVE_TIME) + self.result.item(SETUP_TIME)
-        return self.x.copy(), self.lam[: n + m].copy(), ints.item(EXITFLAG), ints.item(ITER), own
+        return ints.item(EXITFLAG), ints.item(ITER), own
 
 
 class API:
@@ -83,8 +84,8 @@ class API:
             s.view(np.int32)[ITER_LIMIT] = max_iter
         return s
 
-    def direct(self, settings: np.ndarray, *arrays: np.ndarray) -> Direct:
-        return Direct(self.quadprog, settings, *arrays)
+    def direct(self, settings: np.ndarray, ms: int, *arrays: np.ndarray) -> Direct:
+        return Direct(self.quadprog, settings, ms, *arrays)
 
 
 @functools.cache
@@ -117,9 +118,9 @@ def _agrees(api: API, solve) -> bool:
     sense = np.zeros(n + m, dtype=np.intc)
     for limit in (None, 1):
         x, _, flag, info = solve(H, f, A, bu, bl, sense, **({"iter_limit": limit} if limit else {}))
-        direct = api.direct(api.settings(None, limit), H, f, A, bu, bl, sense.copy())
-        x2, lam2, flag2, its2, _ = direct.solve(m)
-        same = np.array_equal(x, x2) and (flag < 0 or np.array_equal(info["lam"], lam2))
+        direct = api.direct(api.settings(None, limit), n, H, f, A, bu, bl, sense.copy())
+        flag2, its2, _ = direct.solve(n + m)
+        same = np.array_equal(x, direct.x) and (flag < 0 or np.array_equal(info["lam"], direct.lam))
         if not (same and flag == flag2 and info["iterations"] == its2):
             return False
     return True

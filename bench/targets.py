@@ -209,7 +209,7 @@ def step_anatomy(ref, every: int = 5) -> dict:
     piece(
         out,
         kernel,
-        lambda: partial(problem._assemble, b._params, b._table, b.pairs, b._feat),
+        lambda: partial(problem._assemble, b._params, b._table, b.pairs, b._reach, b._feat),
         [(np.ascontiguousarray(q, float), float(t), b._rows_f, b._rows_i) for q, t in states],
         resolve=True,
     )  # fmt: skip

@@ -83,15 +83,41 @@ def _pair_distances(P, pairs, points, links):
 
 
 @njit
+def circles(P, centre, radius):
+    """centre (N, 2), radius (N,) [m]: a disc holding each robot's links at its critical points
+    P (N, 3, 2) (around the centroid of the three: it holds their triangle)."""
+    for i in range(P.shape[0]):
+        cx = (P[i, 0, 0] + P[i, 1, 0] + P[i, 2, 0]) / 3.0
+        cy = (P[i, 0, 1] + P[i, 1, 1] + P[i, 2, 1]) / 3.0
+        r = 0.0
+        for k in range(3):
+            r = max(r, np.hypot(P[i, k, 0] - cx, P[i, k, 1] - cy))
+        centre[i, 0], centre[i, 1], radius[i] = cx, cy, r
+
+
+@njit
+def disc_gap(centre, radius, i, j):
+    """A lower bound [m] on every distance between robots i and j: their discs' gap."""
+    dx, dy = centre[i, 0] - centre[j, 0], centre[i, 1] - centre[j, 1]
+    return np.hypot(dx, dy) - radius[i] - radius[j]
+
+
+@njit
 def _min_distances(P, pairs, gaps):
-    """(d_min, minimum link distance) [m] over the pairs (M, 2) at critical points P; pairs
-    sorted by their gaps (M,) (pair_gaps, or -inf for none known): the scan stops at the first
-    pair whose gap is no smaller than both minima found, since no later pair can beat them."""
+    """(d_min, minimum link distance) [m] over the pairs (M, 2) at critical points P. pairs are
+    sorted by their static gaps (M,) (pair_gaps, or -inf for none known): the scan stops at the
+    first pair whose gap is no smaller than both minima found, since no later pair can beat
+    them, and skips a pair whose discs at P (circles) are that far apart."""
     dp, dl = np.inf, np.inf
+    centre, radius = np.empty((P.shape[0], 2)), np.empty(P.shape[0])
+    circles(P, centre, radius)
     for p in range(pairs.shape[0]):
         if gaps[p] >= dp and gaps[p] >= dl:
             break
         i, j = pairs[p, 0], pairs[p, 1]
+        near = disc_gap(centre, radius, i, j)
+        if near >= dp and near >= dl:
+            continue
         for k in range(9):
             dp = min(dp, _point_distance(P, i, k // 3, j, k % 3))
         for k in range(4):

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 try:
@@ -11,6 +14,31 @@ try:
     HAVE_NUMBA = True
 except ImportError:  # correct but slow: the kernels then run interpreted
     HAVE_NUMBA = False
+
+
+def _cache_dir() -> str | None:
+    """A cache folder for this exact state of the package's sources.
+
+    numba checks a cached kernel against its own source file only, so a kernel that calls one
+    from another module (problem's _assemble calls kinematics' _forward) would keep running the
+    old callee after that module changed. One folder per digest of every source file rules that
+    out. Inside NUMBA_CACHE_DIR if set, else the package's __pycache__ (numba's own default
+    place); None (numba's default) where that is not writable."""
+    root = Path(__file__).parent
+    digest = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    base = Path(os.environ.get("NUMBA_CACHE_DIR") or root / "__pycache__" / "numba")
+    folder = base / digest.hexdigest()[:16]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return str(folder) if os.access(folder, os.W_OK) else None
+
+
+if HAVE_NUMBA and (_folder := _cache_dir()) is not None:
+    numba.config.CACHE_DIR = _folder
 
 
 def njit(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -14,7 +14,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from .clearance import LINK_PAIRS, POINT_PAIRS, pairs_within
+from .clearance import LINK_PAIRS, POINT_PAIRS, circles, disc_gap, pairs_within
 from .geometry import closest_params
 from .jit import njit
 from .kinematics import Pose, _forward
@@ -151,6 +151,9 @@ class Builder:
         else:
             pairs = np.stack(np.triu_indices(n, k=1), axis=1)
         self.pairs = pairs
+        # per pair: the robots' distance from which the whole pair is culled (tested each step
+        # on the discs around their links, before any row is evaluated)
+        self._reach = self._never_binds(self._speed[pairs[:, 0]] + self._speed[pairs[:, 1]])
         self._box, self._lb = scenario.qdot_max, -scenario.qdot_max
         self._qmax = qmax
         tr = scenario.trajectories
@@ -182,22 +185,25 @@ class Builder:
         self._rows_f, self._rows_i = np.empty((R, 5)), np.empty((R, 9), dtype=np.int64)
 
     def _cull_gap(self) -> np.ndarray:
-        """Per-robot share of the gap beyond which every row of a pair is provably inactive.
+        """Per-robot share of the distance beyond which every row of a pair is provably
+        inactive: each robot gets half of never_binds(2 s_i); that is enough for every pair,
+        gap_i + gap_j >= never_binds(s_i + s_j), because the bound is convex in the speed."""
+        return 0.5 * self._never_binds(2 * self._speed)
+
+    def _never_binds(self, c: np.ndarray) -> np.ndarray:
+        """The distance [m] from which no row of a pair with speed bound c = s_i + s_j binds.
 
         A row with |d| >= delta has k1 h >= k1 (delta^2 - D^2) / 2 and box-maximal left side
-        <= (s_i + s_j) delta; it never binds once delta >= (c + sqrt(c^2 + k1^2 D^2)) / k1 with
-        c = s_i + s_j. Each robot gets half of delta*(2 s_i); that is enough for every pair,
-        gap_i + gap_j >= delta*(s_i + s_j), because sqrt(c^2 + K^2) is convex in c."""
+        <= c delta; it never binds once delta >= (c + sqrt(c^2 + k1^2 D^2)) / k1."""
         k1, D = self.scenario.gain, self.clearance
-        c = 2 * self._speed
-        return 0.5 * (c + np.sqrt(c**2 + (k1 * D) ** 2)) / k1
+        return (c + np.sqrt(c**2 + (k1 * D) ** 2)) / k1
 
     def assemble(self, q: np.ndarray, t: float) -> tuple[QP, Pose]:
         """The QP at joint angles q (N, 2) [rad] and time t [s], and the pose it was built at.
         One compiled call evaluates kinematics, r_d(t), the objective and every candidate row."""
         F, ints, m = _assemble(
-            self._params, self._table, self.pairs, self._feat, np.ascontiguousarray(q, float),
-            float(t), self._rows_f, self._rows_i,
+            self._params, self._table, self.pairs, self._reach, self._feat,
+            np.ascontiguousarray(q, float), float(t), self._rows_f, self._rows_i,
         )  # fmt: skip
         N, e = self._N, 24 * self._N  # e: where the rows start in F
         fields = {
@@ -234,7 +240,7 @@ class Builder:
 
 
 @njit
-def _assemble(params, table, pairs, feat, q, t, rows_f, rows_i):
+def _assemble(params, table, pairs, reach, feat, q, t, rows_f, rows_i):
     code, C0, eps, D, k1, cull = (
         int(params[0]),
         params[1],
@@ -263,7 +269,10 @@ def _assemble(params, table, pairs, feat, q, t, rows_f, rows_i):
     _objective(P, J, r_d[0], rdot_d[0], C0, eps, H, f)
     vals, h, cols = rows_f[:, :4], rows_f[:, 4], rows_i[:, :4]
     meta = rows_i[:, 4:].T  # robot_i, robot_j, feature_i, feature_j, row_id
-    m = _rows(code, P, J, pairs, feat, (D, k1, table[:, 12:14], cull), (vals, cols, h, meta))
+    centre, radius = np.empty((n, 2)), np.empty(n)
+    circles(P, centre, radius)
+    limits = (D, k1, table[:, 12:14], cull, reach, centre, radius)
+    m = _rows(code, P, J, pairs, feat, limits, (vals, cols, h, meta))
     e = 24 * n
     F, ints = np.empty(e + 5 * m), np.empty(9 * m, dtype=np.int64)
     F[: 6 * n], F[6 * n : 18 * n] = P.ravel(), J.ravel()
@@ -304,9 +313,9 @@ def _objective(P, J, r_d, rdot_d, C0, eps, H, f):
 @njit
 def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, limits, out, m):
     """Write row m (a_i = -d^T J_a, a_j = d^T J_b, h = k1 (|d|^2 - D^2) / 2) unless culled:
-    a row whose box-maximal left side is <= h never binds. limits = (D, k1, qmax, cull);
+    a row whose box-maximal left side is <= h never binds. limits = (D, k1, qmax, cull, ...);
     out = (vals, cols, h, meta). Returns the next free row."""
-    D, k1, qmax, cull = limits
+    D, k1, qmax, cull = limits[0], limits[1], limits[2], limits[3]
     vals, cols, h, meta = out
     ai0 = -(d0 * Ja[0, 0] + d1 * Ja[1, 0])
     ai1 = -(d0 * Ja[0, 1] + d1 * Ja[1, 1])
@@ -325,11 +334,16 @@ def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, limits, out, m):
 
 @njit
 def _rows(code, P, J, pairs, feat, limits, out):
-    """Evaluate every candidate row (code 0 points, 1 closest, 2 capsules); returns m."""
+    """Evaluate every candidate row (code 0 points, 1 closest, 2 capsules); returns m. With
+    culling, a pair whose link discs are at least reach[p] apart is skipped whole: each of its
+    rows has |d| >= that and would be culled by its own test (see Builder._never_binds)."""
     m = 0
     Ja, Jb = np.empty((2, 2)), np.empty((2, 2))
+    cull, reach, centre, radius = limits[3], limits[4], limits[5], limits[6]
     for p in range(pairs.shape[0]):
         i, j = pairs[p, 0], pairs[p, 1]
+        if cull and disc_gap(centre, radius, i, j) >= reach[p]:
+            continue
         if code == 2:  # capsules: closest points of the link pair, parameters held fixed
             for k in range(feat.shape[0]):
                 a, b = feat[k, 0], feat[k, 1]

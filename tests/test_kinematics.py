@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -358,3 +359,22 @@ def test_capsule_jacobian_matches_fixed_parameter_differences(seed: int) -> None
                     np.testing.assert_allclose(J, fd, rtol=0, atol=1e-7)
         # every link pair of every robot pair appears exactly once
         assert len(seen) == qp.m
+
+
+def test_kernel_cache_folder_follows_the_sources(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """numba's cache is keyed on the caller's file alone; jit keys its folder on a digest of
+    every source of the package: the same folder for the same sources (under NUMBA_CACHE_DIR
+    when set), another one once any source changes."""
+    from scara_qp import jit
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    first = jit._cache_dir()
+    assert first is not None and Path(first).parent == tmp_path
+    assert len(Path(first).name) == 16 and jit._cache_dir() == first
+    read_bytes = Path.read_bytes
+    monkeypatch.setattr(
+        Path, "read_bytes", lambda p: read_bytes(p) + (b"#" if p.name == "geometry.py" else b"")
+    )
+    assert jit._cache_dir() not in (None, first)

@@ -536,3 +536,28 @@ def test_assembled_qp_is_a_plain_frozen_value(model: str) -> None:
     np.testing.assert_array_equal(pose.points, points)
     assert qp.H_blocks.shape == (sc.n_robots, 2, 2) and qp.values.shape == (qp.m, 4)
     assert qp.row_id.shape == qp.robot_i.shape == (qp.m,)
+
+
+@pytest.mark.parametrize("spec", ["grid-16", "line-8"])
+@pytest.mark.parametrize("gain", [10.0, 1.0])
+def test_disc_skip_keeps_every_row_the_row_test_keeps(spec: str, model: str, gain: float) -> None:
+    """The per-step pair skip (link discs far enough apart) drops only rows each row's own cull
+    test drops: the QP is identical with the skip disabled, at random joint angles; at gain 10
+    the skip does drop pairs (at gain 1 no pair of these layouts is that far apart)."""
+    sc = scenario.load(spec, [f"safety.gain={gain}"], model)
+    skip, plain = Builder(sc), Builder(sc)
+    plain._reach = np.full_like(plain._reach, np.inf)  # never skip a pair
+    rng = np.random.default_rng(5)
+    skipped = 0
+    for _ in range(30):
+        q = sc.q0 + rng.uniform(-1.5, 1.5, size=sc.q0.shape)
+        a, b = skip.build(q, 0.3), plain.build(q, 0.3)
+        for name in ("index", "values", "columns", "h"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        P = sc.arms.forward(q).points
+        centre = P.mean(axis=1)
+        radius = np.linalg.norm(P - centre[:, None], axis=2).max(axis=1)
+        i, j = skip.pairs[:, 0], skip.pairs[:, 1]
+        gap = np.linalg.norm(centre[i] - centre[j], axis=1) - radius[i] - radius[j]
+        skipped += int((gap >= skip._reach).sum())
+    assert (skipped > 0) == (gain == 10.0), skipped

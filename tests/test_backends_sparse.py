@@ -20,6 +20,7 @@ from scara_qp.backends import Status, make_backend
 from scara_qp.backends import clarabel as clarabel_backend
 from scara_qp.backends import osqp as osqp_backend
 from scara_qp.backends import proxqp as proxqp_backend
+from scara_qp.backends.patterns import Window
 from scara_qp.errors import BackendError
 from scara_qp.kkt import residuals
 from scara_qp.problem import QP, Builder
@@ -215,25 +216,49 @@ def test_proxqp_starts_afresh_after_a_failure(spec: str) -> None:
 # ---- workspaces and warm start ---------------------------------------------------------------
 
 
-@pytest.mark.parametrize("spec", ["osqp", "clarabel", "proxqp"])
-def test_workspace_kept_within_a_scenario(spec: str) -> None:
-    """The update path: one solver object across QPs of one candidate table (m varying), a new
-    one for another table; clarabel:update=false builds one per QP."""
+def fewer_rows(qp: QP, keep: np.ndarray) -> QP:
+    """qp with only the rows `keep` (a culled step whose row set is a subset)."""
+    return dataclasses.replace(
+        qp, values=qp.values[keep], columns=qp.columns[keep], index=qp.index[:, keep], h=qp.h[keep]
+    )
+
+
+@pytest.mark.parametrize(
+    "spec", ["osqp:eps=1e-9", "clarabel:eps=1e-9", "proxqp:eps=1e-9", "piqp:eps=1e-9,sparse=true"]
+)
+def test_workspace_window(spec: str) -> None:
+    """The update path keeps one solver while the rows present stay in its window (m varying);
+    a row outside it rebuilds the solver on a window that then holds both row sets; another
+    candidate table starts anew; the window stays within SLACK x m + SPARE rows. Every answer
+    matches a fresh instance. clarabel:update=false builds one solver per QP."""
     backend = make_backend(spec)
-    culled = qp_set("points")[0][10:]
-    first = culled[0]
-    second = next(qp for qp in culled if qp.m != first.m)
-    backend.solve(first)
+    qps = [qp for qp in contact_qps("points", count=16, seed=5, cull=True) if qp.m >= 2]
+    first = qps[0]
+    other = next(qp for qp in qps if not set(qp.row_id) <= set(first.row_id))
+    tol = 1e-4  # interior point at eps = 1e-9 (see test_backends_dense.IPM_TOL)
+
+    def solve_and_check(qp: QP) -> None:
+        np.testing.assert_allclose(backend.solve(qp).x, make_backend(spec).solve(qp).x, atol=tol)
+
+    solve_and_check(first)
     kept = backend._solver
-    backend.solve(second)
+    solve_and_check(fewer_rows(first, np.arange(1, first.m)))
     assert backend._solver is kept
+    solve_and_check(other)
+    assert backend._solver is not kept
+    window = set(backend._window.ids.tolist())
+    assert set(first.row_id) | set(other.row_id) <= window or len(window) == other.m
+    for qp in qps:
+        solve_and_check(qp)
+        assert backend._window.size <= Window.SLACK * qp.m + Window.SPARE
+    kept = backend._solver
     backend.solve(contact_qps("capsules", 1, 4, True)[0])
     assert backend._solver is not kept
-    if spec == "clarabel":
+    if spec.startswith("clarabel"):
         rebuilt = make_backend("clarabel:update=false")
         rebuilt.solve(first)
         kept = rebuilt._solver
-        rebuilt.solve(second)
+        rebuilt.solve(fewer_rows(first, np.arange(1, first.m)))
         assert rebuilt._solver is not kept
 
 

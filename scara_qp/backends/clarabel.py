@@ -1,12 +1,14 @@
 """Clarabel (interior point, sparse) through its own Python API.
 
 Cone form: [G; I; -I] x + s = [h; ub; -lb], s in NonnegativeConeT(m + 2n); P the upper triangle
-of H. With `update` (default) the solver is kept across steps with every candidate row in A
-(absent rows: zero values and b = ABSENT_B), and each step overwrites the values of P, q, A and
-b in place (solver.update, which needs presolve off), so the KKT pattern and its symbolic
-factorisation are reused. With update = false a fresh solver is built each step from the
-present rows only. Clarabel cannot warm start (an interior-point method starts from its own
-central point every time): there is no warm_start option.
+of H. With `update` (default) the solver is kept across steps with a window of candidate rows
+in A (patterns.Window: the rows present, kept while they recur; absent rows: zero values and
+b = ABSENT_B), and each step overwrites the values of P, q, A and b in place (solver.update,
+which needs presolve off), so the KKT pattern and its symbolic factorisation are reused; it is
+rebuilt when a row outside the window appears or the scenario changes. With update = false a
+fresh solver is built each step from the present rows only. Clarabel cannot warm start (an
+interior-point method starts from its own central point every time): there is no warm_start
+option.
 
 solver_time is the wall time of the solve() call itself (perf_counter_ns around it), not
 Clarabel's solution.solve_time: that one is the total of its timers including the setup of the
@@ -26,7 +28,7 @@ import scipy.sparse as sp
 from ..problem import QP
 from . import register
 from .base import EPS, Backend, Option, Solution, Status, failed
-from .patterns import candidate_matrix, same_pattern, triu_blocks, triu_values
+from .patterns import Window, candidate_matrix, triu_blocks, triu_values
 
 # Every clarabel.SolverStatus member (clarabel 0.11), by name.
 STATUS = {
@@ -68,7 +70,7 @@ class Clarabel(Backend):
 
     def reset(self) -> None:
         self._solver: Any = None
-        self._candidates: np.ndarray | None = None
+        self._window = Window()
 
     def _clarabel_settings(self) -> Any:
         import clarabel
@@ -111,12 +113,11 @@ class Clarabel(Backend):
         if not self.settings["update"]:
             rows = np.arange(qp.m)
             self._solver = self._build(qp, qp.candidates[qp.row_id], rows)
-        elif not same_pattern(self._candidates, qp) or qp.n != self._n:
-            rows = qp.row_id
-            self._solver = self._build(qp, qp.candidates, rows)
-            self._candidates, self._n = qp.candidates, qp.n
+        elif self._window.refresh(qp) or self._solver is None:
+            rows = self._window.place
+            self._solver = self._build(qp, self._window.rows, rows)
         else:
-            rows = qp.row_id
+            rows = self._window.place
             self._fill(qp, rows)
             self._solver.update(P=triu_values(qp.H_blocks), q=qp.f, A=self._Ax, b=self._b)
         return rows

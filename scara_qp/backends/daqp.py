@@ -67,7 +67,8 @@ def daqp_settings(eps: float | None, max_iter: int | None) -> dict[str, Any]:
 
 @register
 class DAQP(Backend):
-    """DAQP 0.11 dual active set on dense data; eps sets primal_tol and dual_tol."""
+    """DAQP 0.11 dual active set on dense data (the structured form by default); eps sets
+    primal_tol and dual_tol."""
 
     name = "daqp"
     package = "daqp"

@@ -1,11 +1,12 @@
 """OSQP (ADMM, sparse) through its own Python API, with a fixed-pattern workspace kept across steps.
 
-The workspace holds every candidate row: A = [G over all R candidate rows; I], l = [-inf; lb],
-u = [h, inf for absent rows; ub], P the upper triangle of the block-diagonal H (3 nonzeros per
-robot). Each step updates the values only (Px, Ax, q, l, u) through numpy gathers and scatters
-computed once at setup, so OSQP keeps its symbolic factorisation, its rho and (with warm_start)
-its previous primal and dual iterate, which stays aligned with the rows because rows never move.
-It is rebuilt only when n or the candidate table changes (a different scenario).
+The workspace holds a window of W candidate rows (patterns.Window: the rows present, kept while
+they recur): A = [G over the window rows; I], l = [-inf; lb], u = [h, inf for absent rows; ub],
+P the upper triangle of the block-diagonal H (3 nonzeros per robot). Each step updates the values
+only (Px, Ax, q, l, u) through numpy gathers and scatters computed at setup, so OSQP keeps its
+symbolic factorisation, its rho and (with warm_start) its previous primal and dual iterate,
+aligned with the rows because they do not move within a window. It is rebuilt, cold, when a row
+outside the window appears or the scenario changes.
 
 solver_time is OSQP's info.solve_time + info.polish_time: the solve phase, excluding setup and
 the update (matrix refactorisation after an update is counted in update_time, not here).
@@ -22,7 +23,7 @@ from ..errors import BackendError
 from ..problem import QP
 from . import register
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
-from .patterns import candidate_matrix, same_pattern, triu_blocks, triu_values
+from .patterns import Window, candidate_matrix, triu_blocks, triu_values
 
 # Every osqp.SolverStatus member (osqp 1.x), by name.
 STATUS = {
@@ -75,7 +76,7 @@ class OSQP(Backend):
 
     def reset(self) -> None:
         self._solver: Any = None
-        self._candidates: np.ndarray | None = None
+        self._window = Window()
 
     def _osqp_settings(self) -> dict[str, Any]:
         s = self.settings
@@ -93,8 +94,8 @@ class OSQP(Backend):
     def _setup(self, qp: QP) -> None:
         import osqp
 
-        R, n = qp.n_candidates, qp.n
-        A, self._slots = candidate_matrix(qp.candidates, n, sp.identity(n, format="csc"))
+        R, n = self._window.size, qp.n
+        A, self._slots = candidate_matrix(self._window.rows, n, sp.identity(n, format="csc"))
         self._Ax = A.data
         self._inf = osqp.constant("OSQP_INFTY")
         self._l = np.concatenate([np.full(R, -self._inf), qp.lb])
@@ -103,15 +104,15 @@ class OSQP(Backend):
         solver = osqp.OSQP()
         solver.setup(triu_blocks(qp.H_blocks), qp.f, A, self._l, self._u, **self._osqp_settings())
         self._status = {int(s): STATUS.get(s.name, Status.FAILED) for s in osqp.SolverStatus}
-        self._solver, self._candidates = solver, qp.candidates
+        self._solver = solver
 
     def _fill(self, qp: QP) -> None:
-        """Scatter qp's rows into the candidate-sized Ax, l and u buffers."""
-        R = qp.n_candidates
+        """Scatter qp's rows into the window-sized Ax, l and u buffers."""
+        R, place = self._window.size, self._window.place
         self._Ax[self._slots] = 0.0
-        self._Ax[self._slots[qp.row_id]] = qp.values
+        self._Ax[self._slots[place]] = qp.values
         self._u[:R] = self._inf
-        self._u[qp.row_id] = qp.h
+        self._u[place] = qp.h
         self._u[R:] = qp.ub
         self._l[R:] = qp.lb
 
@@ -119,7 +120,7 @@ class OSQP(Backend):
         import osqp
 
         try:
-            if not same_pattern(self._candidates, qp) or qp.n != self._solver.n:
+            if self._window.refresh(qp) or self._solver is None:
                 self._setup(qp)
             else:
                 self._fill(qp)
@@ -135,11 +136,11 @@ class OSQP(Backend):
         x = np.array(res.x)
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
             return failed(qp, status if status is Status.INFEASIBLE else Status.FAILED, info.iter)
-        R = qp.n_candidates
+        R = self._window.size
         y = np.array(res.y)
         return Solution(
             x=x,
-            z=np.maximum(y[qp.row_id], 0.0),
+            z=np.maximum(y[self._window.place], 0.0),
             z_box=y[R:],
             status=status,
             iterations=int(info.iter),

@@ -53,6 +53,56 @@ def same_pattern(candidates: np.ndarray | None, qp: QP) -> bool:
     return candidates is qp.candidates or np.array_equal(candidates, qp.candidates)
 
 
+class Window:
+    """The candidate rows a fixed-pattern workspace holds, by row id.
+
+    Holding every candidate row keeps one pattern for a whole run, but it is costly at scale
+    (grid-128: 23,496 candidates for about 190 rows present). A window holds the rows present
+    when it was (re)built plus the earlier window's, as long as that stays within SLACK times
+    the rows present plus SPARE; so the workspace is rebuilt only when a row outside it appears
+    (on about 1% of the steps at N = 32). Rows of the window absent this step are inert (zero
+    values, an infinite bound)."""
+
+    SLACK, SPARE = 2, 16
+
+    def __init__(self) -> None:
+        self.table: np.ndarray | None = None  # the candidate table the ids index
+        self.n = -1
+        self.ids = np.zeros(0, dtype=np.int64)  # (W,) candidate row ids, ascending
+        self.place = np.zeros(0, dtype=np.int64)  # (m,) qp's rows' positions in the window
+        self._pos = np.zeros(0, dtype=np.int64)  # (R,) position by row id, -1 outside
+
+    @property
+    def size(self) -> int:
+        return self.ids.shape[0]
+
+    @property
+    def rows(self) -> np.ndarray:
+        """(W, 2) the robot pair of each window row, the `candidates` of its pattern."""
+        return self.table[self.ids]
+
+    def refresh(self, qp: QP) -> bool:
+        """Place qp's rows in the window; True when the window changed (rebuild the workspace).
+        A new candidate table or n starts a new window."""
+        if same_pattern(self.table, qp) and qp.n == self.n:
+            place = self._pos[qp.row_id]
+            if not place.size or place.min() >= 0:
+                self.place = place
+                return False
+            ids = np.union1d(self.ids, qp.row_id)
+            if ids.size > self.SLACK * qp.m + self.SPARE:
+                ids = np.sort(qp.row_id)
+            self._pos[self.ids] = -1
+        else:
+            self.table, self.n = qp.candidates, qp.n
+            self._pos = np.full(qp.n_candidates, -1, dtype=np.int64)
+            ids = np.sort(qp.row_id)
+        self.ids = ids.astype(np.int64)
+        self._pos[self.ids] = np.arange(self.ids.size)
+        self.place = self._pos[qp.row_id]
+        return True
+
+
 def block_slots(N: int) -> np.ndarray:
     """(4N,) flat C-order indices into an (2N, 2N) array of the entries of blockdiag(H_blocks),
     in the order of H_blocks.reshape(-1)."""

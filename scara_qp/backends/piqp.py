@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from ..problem import QP
 from . import register
 from .base import EPS, Backend, Option, Solution, Status, failed
-from .patterns import block_slots, candidate_matrix, same_pattern, triu_blocks, triu_values
+from .patterns import Window, block_slots, candidate_matrix, same_pattern, triu_blocks, triu_values
 
 # Every piqp.Status member (piqp 0.7), by name.
 STATUS = {
@@ -48,13 +48,16 @@ class PIQP(Backend):
     package = "piqp"
     options = {
         "eps": EPS,
-        "sparse": Option(bool, False, "SparseSolver on all candidate rows (False: DenseSolver)"),
+        "sparse": Option(
+            bool, False, "SparseSolver on a window of candidate rows (False: DenseSolver)"
+        ),
         "max_iter": Option(int, 250, "interior-point iteration limit (PIQP's default 250)", low=1),
     }
 
     def reset(self) -> None:
         self._solver: Any = None
         self._candidates: np.ndarray | None = None
+        self._window = Window()  # the rows the sparse solver holds
         self._n = self._m = 0  # the sizes the solver was set up for
 
     def _new_solver(self) -> Any:
@@ -71,13 +74,13 @@ class PIQP(Backend):
 
     def _setup_tables(self, qp: QP) -> None:
         """Index tables and buffers of a scenario; drops the solver."""
-        n, R = qp.n, qp.n_candidates
+        n = qp.n
         self._solver, self._candidates, self._n = None, qp.candidates, n
         if self.settings["sparse"]:
             self._P = triu_blocks(qp.H_blocks)
-            self._G, slots = candidate_matrix(qp.candidates, n, sp.csc_matrix((0, n)))
+            self._G, slots = candidate_matrix(self._window.rows, n, sp.csc_matrix((0, n)))
             self._slots_i, self._slots_j = slots[:, :2].copy(), slots[:, 2:].copy()
-            self._hu = np.empty(R)
+            self._hu = np.empty(self._window.size)
         else:
             cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
             self._cols_i, self._cols_j = cols[:, :2].copy(), cols[:, 2:].copy()
@@ -99,15 +102,11 @@ class PIQP(Backend):
         return self._solver
 
     def _solve_sparse(self, qp: QP) -> Any:
-        Gx = self._G.data
-        if qp.m == qp.n_candidates:  # nothing culled: row_id is the identity
-            Gx[self._slots_i], Gx[self._slots_j] = qp.a_i, qp.a_j
-            self._hu[:] = qp.h
-        else:
-            Gx.fill(0.0)
-            Gx[self._slots_i[qp.row_id]], Gx[self._slots_j[qp.row_id]] = qp.a_i, qp.a_j
-            self._hu.fill(ABSENT_H)
-            self._hu[qp.row_id] = qp.h
+        Gx, place = self._G.data, self._window.place
+        Gx.fill(0.0)
+        Gx[self._slots_i[place]], Gx[self._slots_j[place]] = qp.a_i, qp.a_j
+        self._hu.fill(ABSENT_H)
+        self._hu[place] = qp.h
         self._P.data = triu_values(qp.H_blocks)
         if self._solver is None:
             self._solver = self._new_solver()
@@ -118,7 +117,10 @@ class PIQP(Backend):
 
     def solve(self, qp: QP) -> Solution:
         sparse = self.settings["sparse"]
-        if qp.n != self._n or not same_pattern(self._candidates, qp):
+        if sparse:
+            if self._window.refresh(qp) or qp.n != self._n:
+                self._setup_tables(qp)
+        elif qp.n != self._n or not same_pattern(self._candidates, qp):
             self._setup_tables(qp)
         try:
             solver = self._solve_sparse(qp) if sparse else self._solve_dense(qp)
@@ -131,7 +133,7 @@ class PIQP(Backend):
         x = np.array(res.x)
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
             return failed(qp, status if status is Status.INFEASIBLE else Status.FAILED, info.iter)
-        z = res.z_u[qp.row_id] if sparse else np.array(res.z_u)
+        z = res.z_u[self._window.place] if sparse else np.array(res.z_u)
         return Solution(
             x=x,
             z=z,

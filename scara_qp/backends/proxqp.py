@@ -1,14 +1,14 @@
 """ProxQP (proximal augmented Lagrangian, dense) through proxsuite's own API, workspace kept.
 
-One proxsuite.proxqp.dense.QP(n, 0, R, box_constraints=True) holds every candidate row:
-C (R, n) is dense with the static pattern of the candidate rows, absent rows are zero with
-u = 1e20 (proxsuite's infinity), l = -1e20. Each step scatters the present rows into C by
-row_id and calls update(H, g, C, l, u, l_box, u_box), which keeps the workspace, the previous
-result and the Ruiz scaling computed at init (update_preconditioner=True would recompute it, at
-~2x the cost of the whole step at N = 10). The workspace is rebuilt when n or the candidate
-table changes, and after a solve that did not succeed.
+One proxsuite.proxqp.dense.QP(n, 0, W, box_constraints=True) holds a window of W candidate rows
+(patterns.Window: the rows present, kept while they recur): C (W, n) is dense, absent rows are
+zero with u = 1e20 (proxsuite's infinity), l = -1e20. Each step scatters the present rows into C
+by their window position and calls update(H, g, C, l, u, l_box, u_box), which keeps the
+workspace, the previous result and the Ruiz scaling computed at init (update_preconditioner=True
+would recompute it, at ~2x the cost of the whole step at N = 10). The workspace is rebuilt when
+a row outside the window appears, the scenario changes, or a solve did not succeed.
 
-Warm start: WARM_START_WITH_PREVIOUS_RESULT (the previous x and z, aligned by candidate row),
+Warm start: WARM_START_WITH_PREVIOUS_RESULT (the previous x and z, aligned by window row),
 else NO_INITIAL_GUESS. proxsuite 0.8 stops on primal and dual residuals and a duality gap that
 leaves out rows it deems inactive, and in a reused workspace it misleads: warm started it can
 stop with z > 0 on an inactive row (x off by up to 2.7, reported solved) and report feasible
@@ -20,9 +20,9 @@ default initial guess (EQUALITY_CONSTRAINED_INITIAL_GUESS) is never used: after 
 too returns z > 0 on inactive rows and reports solved. check_duality_gap is on (tolerances eps,
 else 1e-4 absolute).
 
-Duals: results.z has R + n entries, the candidate rows then the box, signed like OSQP's
-(positive at an upper bound, negative at a lower bound): H x + g + C^T z[:R] + z[R:] = 0, so
-z_box = z[R:] as it comes. solver_time is info.solve_time [us -> s] (the solve() call, with
+Duals: results.z has W + n entries, the window rows then the box, signed like OSQP's
+(positive at an upper bound, negative at a lower bound): H x + g + C^T z[:W] + z[W:] = 0, so
+z_box = z[W:] as it comes. solver_time is info.solve_time [us -> s] (the solve() call, with
 compute_timings on), excluding update() (info.setup_time).
 """
 
@@ -36,7 +36,7 @@ import numpy as np
 from ..problem import QP
 from . import register
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
-from .patterns import same_pattern
+from .patterns import Window
 
 # Every proxsuite.proxqp.QPSolverOutput member (proxsuite 0.8), by name.
 STATUS = {
@@ -67,14 +67,14 @@ class ProxQP(Backend):
 
     def reset(self) -> None:
         self._solver: Any = None
-        self._candidates: np.ndarray | None = None
+        self._window = Window()
 
     def _setup(self, qp: QP) -> None:
         from proxsuite import proxqp
 
-        R, n = qp.n_candidates, qp.n
+        R, n = self._window.size, qp.n
         self._C = np.zeros((R, n))
-        cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
+        cols = 2 * self._window.rows[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
         self._flat = np.arange(R)[:, None] * n + cols  # (R, 4) positions in C.ravel()
         self._l = np.full(R, -INFINITY)
         self._u = np.empty(R)
@@ -93,18 +93,18 @@ class ProxQP(Backend):
             guess.WARM_START_WITH_PREVIOUS_RESULT if opt["warm_start"] else guess.NO_INITIAL_GUESS
         )
         solver.init(qp.H, qp.f, None, None, self._C, self._l, self._u, qp.lb, qp.ub)
-        self._solver, self._candidates = solver, qp.candidates
+        self._solver = solver
 
     def _fill(self, qp: QP) -> None:
-        """Scatter qp's rows into the candidate-sized C and u buffers."""
-        C = self._C.reshape(-1)
+        """Scatter qp's rows into the window-sized C and u buffers."""
+        C, place = self._C.reshape(-1), self._window.place
         C[self._flat] = 0.0
-        C[self._flat[qp.row_id]] = qp.values
+        C[self._flat[place]] = qp.values
         self._u.fill(INFINITY)
-        self._u[qp.row_id] = qp.h
+        self._u[place] = qp.h
 
     def solve(self, qp: QP) -> Solution:
-        reused = same_pattern(self._candidates, qp) and qp.n == self._C.shape[1]
+        reused = not self._window.refresh(qp) and self._solver is not None
         if reused:
             self._fill(qp)
             self._solver.update(
@@ -146,10 +146,10 @@ class ProxQP(Backend):
             bad = status if status is Status.INFEASIBLE else Status.FAILED
             return failed(qp, bad, int(info.iter))
         z = np.array(res.z)
-        R = qp.n_candidates
+        R = self._window.size
         return Solution(
             x=x,
-            z=np.maximum(z[qp.row_id], 0.0),
+            z=np.maximum(z[self._window.place], 0.0),
             z_box=z[R:],
             status=status,
             iterations=int(info.iter),

@@ -107,17 +107,17 @@ class DAQP(Backend):
         return "c_api" if self._api is not None else "daqp.solve"
 
     def _buffers(self, qp: QP) -> None:
-        """Kept inputs for n variables and up to R rows: f (n,), A storage for N + R rows, bounds
-        and sense for n + R constraints, the factors (N, 3) r00, r01, r11, both Hessians (dense
-        H, and I for the structured form), z by candidate row id (R,) kept zero between steps,
-        and with c_api one DAQP problem per form; `_views` caches daqp.solve's arguments per
-        (form, m)."""
+        """Kept inputs for n variables and up to R rows, in one float buffer (one argument of
+        the compiled call, see _split): dense H, f (n,), A storage for N + R rows, bounds for
+        n + R constraints, the factors (N, 3) r00, r01, r11, z by candidate row id (R,) kept
+        zero between steps; sense (n + R,); I, the Hessian of the structured form; with c_api
+        one DAQP problem per form. `_views` caches daqp.solve's arguments per (form, m)."""
         n, R = qp.n, qp.n_candidates
         N = n // 2
-        self._dense, self._eye, self._f = np.empty((n, n)), np.eye(n), np.empty(n)
-        self._A, self._fac = np.empty((N + R) * n), np.ones((N, 3))
-        self._bu, self._bl = np.empty(n + R), np.full(n + R, -DAQP_INF)
-        self._sense, self._z_rows = np.zeros(n + R, dtype=np.intc), np.zeros(R)
+        self._kept = np.zeros(n * n + n + (N + R) * n + 2 * (n + R) + 3 * N + R)
+        self._dense, self._f, self._A, self._bu, self._bl, self._fac, _ = _split(self._kept, N, R)
+        self._bl[n:] = -DAQP_INF
+        self._eye, self._sense = np.eye(n), np.zeros(n + R, dtype=np.intc)
         self._views: dict[tuple[bool, int], tuple[np.ndarray, ...]] = {}
         self._candidates, self._direct = R, {}
         self._forget()
@@ -133,8 +133,8 @@ class DAQP(Backend):
             self._buffers(qp)
         ids, z, z_box = self._prev if self.settings["warm_start"] else _COLD
         return _inputs(self.settings["structured"], qp.H_blocks, qp.f, qp.values, qp.columns,
-                       qp.h, qp.row_id, qp.lb, qp.ub, ids, z, z_box, self._z_rows, self._fac,
-                       self._dense, self._f, self._A, self._bu, self._bl, self._sense)  # fmt: skip
+                       qp.h, qp.row_id, qp.lb, qp.ub, ids, z, z_box, self._kept,
+                       self._sense)  # fmt: skip
 
     def prepare(self, qp: QP) -> tuple[bool, tuple[np.ndarray, ...]]:
         """Whether this step is in the structured form, and daqp.solve's positional arguments
@@ -191,16 +191,29 @@ def _factor(Hb, fac):
 
 
 @njit
-def _inputs(structured, Hb, f_in, values, columns, h, row_id, lb, ub, ids, z, z_box, z_rows,
-            fac, H, f, A, bu, bl, sense):  # fmt: skip
-    """Write DAQP's inputs for this step into the kept buffers (A flat, row-major (rows, n);
-    bu, bl, sense over all constraints, simple bounds first), structured if asked and every
-    block is positive definite, else dense (see the module docstring); returns which. sense is
-    the working set the previous step's multipliers imply (what daqp.solve's dual_start does:
-    active where |lam| > 1e-12, lower if negative), rows mapped by id; a new row starts
-    inactive."""
+def _split(kept, N, R):
+    """The views of the kept buffer: dense H (n, n), f (n,), A ((N + R) n,), bupper and blower
+    (n + R,), factors (N, 3), z by row id (R,)."""
+    n = 2 * N
+    sizes = (n * n, n, (N + R) * n, n + R, n + R, 3 * N, R)
+    ends = np.cumsum(np.array(sizes))
+    H, f, A = kept[: ends[0]].reshape(n, n), kept[ends[0] : ends[1]], kept[ends[1] : ends[2]]
+    bu, bl = kept[ends[2] : ends[3]], kept[ends[3] : ends[4]]
+    return H, f, A, bu, bl, kept[ends[4] : ends[5]].reshape(N, 3), kept[ends[5] : ends[6]]
+
+
+@njit
+def _inputs(structured, Hb, f_in, values, columns, h, row_id, lb, ub, ids, z, z_box, kept,
+            sense):  # fmt: skip
+    """Write DAQP's inputs for this step into the kept buffer (see _split; A flat, row-major
+    (rows, n); bounds and sense over all constraints, simple bounds first), structured if asked
+    and every block is positive definite, else dense (see the module docstring); returns which.
+    sense is the working set the previous step's multipliers imply (what daqp.solve's
+    dual_start does: active where |lam| > 1e-12, lower if negative), rows mapped by id; a new
+    row starts inactive."""
     N, m = Hb.shape[0], h.shape[0]
     n = 2 * N
+    H, f, A, bu, bl, fac, z_rows = _split(kept, N, sense.shape[0] - n)
     structured = structured and _factor(Hb, fac)
     rows = m + (N if structured else 0)
     A[: rows * n] = 0.0

@@ -22,8 +22,8 @@ SMALL = ("paper-encounter", ("duration=3",))
 LARGE = ("grid-32", ("duration=0.4",))  # cull on (the default); ~40-50 rows, ~10 active
 RECORDER = "daqp"  # the backend whose closed loop makes the recorded sequences
 # The scaling study's backends (target 4) and the linear algebra each runs on: dense matrices
-# (daqp and piqp of the present rows, proxqp of every candidate row), sparse ones (a fixed
-# pattern over the candidate rows), or none (the rnn's compiled kernel reads the row pieces).
+# (daqp and piqp of the present rows, proxqp of a window of rows), sparse ones (a fixed pattern
+# over a window of rows, patterns.Window), or none (the rnn's compiled kernel reads the rows).
 KIND = {
     "daqp": "dense",
     "proxqp": "dense",

@@ -162,7 +162,10 @@ def overhead_report(res: dict) -> list[str]:
             "",
             f"The set of present rows changes on {100 * o['row_set_changed_fraction']:.1f}% "
             f"of the steps; the whole sequence uses {o['rows_union']} distinct rows of the "
-            f"{o['candidates']} candidates the fixed-pattern workspaces hold.",
+            f"{o['candidates']} candidates. The workspace backends (osqp, clarabel, proxqp, "
+            f"piqp sparse) hold a window of rows and rebuild it on "
+            f"{100 * o['window_rebuilt_fraction']:.1f}% of the steps (a row outside it "
+            f"appeared); it ends with {o['window_rows_final']} rows.",
             "",
             "| backend | wall [us] | wall p95 [us] | own [us] | overhead [us] | ratio | "
             "usable | max abs x diff vs recorder |",

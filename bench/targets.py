@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from scara_qp.backends import make_backend, timed_solve
+from scara_qp.backends.patterns import Window
 from scara_qp.clearance import metric_pairs, pair_gaps
 from scara_qp.kkt import residuals, violation_and_active
 from scara_qp.problem import Builder
@@ -336,12 +337,18 @@ def where_time_goes(spec: str, qps, dt: float, skip: int, count: int, top: int =
 
 def row_set_stats(qps) -> dict:
     """How stable the set of present rows is along a sequence: the fraction of steps whose row
-    set differs from the previous step's, and how many distinct rows the whole run uses."""
+    set differs from the previous step's, how many distinct rows the whole run uses, and the
+    fraction of steps on which a workspace window (osqp, clarabel, proxqp, piqp sparse) is
+    rebuilt, the first step's build left out (the same Window the backends keep)."""
     ids = [frozenset(qp.row_id.tolist()) for qp in qps]
     changed = [a != b for a, b in zip(ids[:-1], ids[1:], strict=True)]
+    window = Window()
+    rebuilt = [window.refresh(qp) for qp in qps][1:]
     return {
         "row_set_changed_fraction": float(np.mean(changed)) if changed else 0.0,
         "rows_union": len(frozenset().union(*ids)),
+        "window_rebuilt_fraction": float(np.mean(rebuilt)) if rebuilt else 0.0,
+        "window_rows_final": window.size,
     }
 
 

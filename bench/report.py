@@ -328,27 +328,56 @@ def scaling_report(sres: dict, checks: dict) -> list[str]:
             "grows; section 2 profiles it): " + "; ".join(cells) + ".",
             "",
         ]
+    lines += [
+        "Targets: the whole step with the fastest backend under 2 ms at N = 64, and step time "
+        "growing close to linearly in N. The slope is that of the fastest backend at each N "
+        "(N >= 16: the step time one gets by picking the best backend for the size); the "
+        "slope of the backend fastest at N = 64 alone is given beside it, and the same for "
+        "exact solvers only.",
+        "",
+    ]
     for h in sres["headline"]:
         for key, what in (("all", "fastest"), ("exact", "fastest exact solver")):
             w = h[key]
+            if key == "exact" and w["envelope"] == h["all"]["envelope"]:
+                continue  # the fastest are exact at every N: their checks are above
             ok_t = w["step_us"] is not None and w["step_us"] < TARGETS["n64_step_ms"] * 1e3
-            ok_s = w["slope"] is not None and math.isfinite(w["slope"])
-            ok_s = ok_s and w["slope"] < TARGETS["slope"]
-            if key == "exact" and w["backend"] == h["all"]["backend"]:
-                continue  # the fastest is exact: its checks are above
+            env = w.get("envelope_slope")
+            ok_s = env is not None and math.isfinite(env) and env < TARGETS["slope"]
             checks[f"4. {h['family']}-64 {what} < 2 ms ({w['backend']})"] = ok_t
-            checks[f"4. {h['family']}-N slope of the {what} < 1.3 ({w['backend']})"] = ok_s
+            checks[f"4. {h['family']}-N slope of the {what} at each N < 1.3"] = ok_s
+            alone = w["slope"] is not None and w["slope"] < TARGETS["slope"]
             lines.append(
                 f"- {h['family']}-64: {what} {w['backend']} {fmt(w['step_us'])} us (< 2000 us: "
-                f"**{verdict(ok_t)}**), its slope 16-128 {fmt(w['slope'])} (< 1.3: "
-                f"**{verdict(ok_s)}**)."
+                f"**{verdict(ok_t)}**). Slope 16-128 of the {what} at each N ({w['envelope']}): "
+                f"{fmt(env)} (< 1.3: **{verdict(ok_s)}**); of {w['backend']} alone "
+                f"{fmt(w['slope'])} ({'under' if alone else 'over'} 1.3)."
             )
+            if not alone:
+                lines.append(f"  - {own_share(table, h['family'], w['backend'])}")
     skipped = table[table["skipped"].fillna("") != ""]
     if len(skipped):
         lines += ["", "Skipped runs:", ""]
         lines += [f"- {r.scenario} {r.backend}: {r.skipped}" for r in skipped.itertuples()]
     lines.append("")
     return lines
+
+
+def own_share(table: pd.DataFrame, family: str, spec: str) -> str:
+    """Where a backend's step goes at the largest N it ran: the solver's own time, its wall
+    time, the step (medians)."""
+    t = table[(table["family"] == family) & (table["backend"] == spec)]
+    r = t[t["step_us_median"].notna()].sort_values("n_robots").iloc[-1]
+    rest = r["step_us_median"] - r["solver_us_median"]
+    return (
+        f"{spec} at N = {r['n_robots']}: the solver's own time {fmt(r['solver_us_median'])} us "
+        f"of a {fmt(r['solve_us_median'])} us solve and a {fmt(r['step_us_median'])} us step "
+        f"({r['active_mean']:.0f} rows active on average); all the rest of the step (build, "
+        f"the backend's Python, distances) {fmt(rest)} us."
+    )
+
+
+EXTRAPOLATE = 8  # a crossing of the fitted slopes is named up to this factor past the largest N
 
 
 def winners_report(winners: dict, slopes: dict) -> list[str]:
@@ -387,8 +416,8 @@ def winners_report(winners: dict, slopes: dict) -> list[str]:
         last = max(ratio)
         sd = slopes[(family, by["dense"].loc[last, "backend"])]["slope"]
         ss = slopes[(family, by["sparse"].loc[last, "backend"])]["slope"]
-        if ratio[last] < 1 and sd is not None and ss is not None and sd > ss:
-            cross = last * ratio[last] ** (-1 / (sd - ss))
+        cross = last * ratio[last] ** (-1 / (sd - ss)) if sd and ss and sd > ss else math.inf
+        if ratio[last] < 1 and cross <= EXTRAPOLATE * last:
             text += (
                 f" At N = {last} dense still wins ({ratio[last]:.2g}x the sparse step), but its "
                 f"slope is steeper ({by['dense'].loc[last, 'backend']} {sd:.2f} against "

@@ -28,6 +28,7 @@ from scara_qp.environment import cpu_model
 from scara_qp.outputs import atomic_write, versions
 
 from . import scaling
+from .common import log_slope
 from .report import report, verdict
 from .targets import START, TARGETS, log, overhead_target, rnn_target, step_target
 
@@ -68,13 +69,20 @@ def scaling_target(steps: int, cap_s: float, budget_s: float, out: Path, sizes) 
         h = {"family": family}
         for key in ("all", "exact"):
             w = winners[key]
-            at = w[(w["family"] == family) & (w["n_robots"] == 64)]
+            mine = w[w["family"] == family]
+            at = mine[mine["n_robots"] == 64]
             spec = at["backend"].iloc[0] if len(at) else None
             s = slopes[(slopes["family"] == family) & (slopes["backend"] == spec)]
+            fit = mine[mine["n_robots"] >= scaling.SLOPE_FROM]
             h[key] = {
                 "backend": spec,
                 "step_us": float(at["step_us_median"].iloc[0]) if len(at) else None,
                 "slope": float(s["slope"].iloc[0]) if len(s) else None,
+                # the fastest backend at each N from SLOPE_FROM on: what picking the best buys
+                "envelope_slope": log_slope(fit["n_robots"], fit["step_us_median"]),
+                "envelope": ", ".join(
+                    f"{b} at {n}" for n, b in zip(fit["n_robots"], fit["backend"], strict=True)
+                ),
             }
         headline.append(h)
     return {

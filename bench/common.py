@@ -26,6 +26,7 @@ RECORDER = "daqp"  # the backend whose closed loop makes the recorded sequences
 # over a window of rows, patterns.Window), or none (the rnn's compiled kernel reads the rows).
 KIND = {
     "daqp": "dense",
+    "daqp:structured=false": "dense",  # to show what the structured form buys at scale
     "proxqp": "dense",
     "piqp": "dense",
     "osqp": "sparse",

@@ -86,7 +86,7 @@ class DAQP(Backend):
             bool,
             True,
             "call DAQP's C function on kept buffers through ctypes (daqp 0.11; same answers, "
-            "3 us less per call); false, or another daqp: daqp.solve",
+            "about 1 us less per call at N = 3); false, or another daqp: daqp.solve",
         ),
     }
 

@@ -1,9 +1,10 @@
 """DAQP's C entry point daqp_quadprog, called through ctypes on buffers kept between steps.
 
-daqp.solve (the Cython wrapper) spends about 3 us of each call parsing its 22 arguments and
+daqp.solve (the Cython wrapper) spends about 2.5 us of each call parsing its 22 arguments and
 making fresh arrays, around a solve that takes DAQP under 1 us at N = 3. The extension module
 exports daqp_quadprog(result, problem, settings); called on structs whose pointers never change,
-all that is left around the solve is one ctypes call. The struct layouts are daqp 0.11's:
+what is left around the solve is one ctypes call and reading the result (about 1.5 us; both
+measured in results/speed.md). The struct layouts are daqp 0.11's:
 
     DAQPProblem   int n, m, ms; double *H, *f, *A, *bupper, *blower; int *sense, *break_points;
                   int nh, problem_type

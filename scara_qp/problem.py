@@ -311,11 +311,14 @@ def _objective(P, J, r_d, rdot_d, C0, eps, H, f):
 
 
 @njit
-def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, limits, out, m):
+def _emit(d0, d1, Ja, Jb, i, j, fa, fb, rid, far, limits, out, m):
     """Write row m (a_i = -d^T J_a, a_j = d^T J_b, h = k1 (|d|^2 - D^2) / 2) unless culled:
-    a row whose box-maximal left side is <= h never binds. limits = (D, k1, qmax, cull, ...);
-    out = (vals, cols, h, meta). Returns the next free row."""
+    a row whose box-maximal left side is <= h never binds; one with |d| >= far (the pair's
+    reach) is culled before its coefficients are computed, as it would fail that test too.
+    limits = (D, k1, qmax, cull, ...); out = (vals, cols, h, meta). Returns the next free row."""
     D, k1, qmax, cull = limits[0], limits[1], limits[2], limits[3]
+    if cull and d0 * d0 + d1 * d1 >= far * far:
+        return m
     vals, cols, h, meta = out
     ai0 = -(d0 * Ja[0, 0] + d1 * Ja[1, 0])
     ai1 = -(d0 * Ja[0, 1] + d1 * Ja[1, 1])
@@ -354,20 +357,20 @@ def _rows(code, P, J, pairs, feat, limits, out):
                 d = (1 - s) * P[i, a] + s * P[i, a + 1] - (1 - t) * P[j, b] - t * P[j, b + 1]
                 Ja[:, :] = (1 - s) * J[i, a] + s * J[i, a + 1]
                 Jb[:, :] = (1 - t) * J[j, b] + t * J[j, b + 1]
-                m = _emit(d[0], d[1], Ja, Jb, i, j, a, b, 4 * p + k, limits, out, m)
+                m = _emit(d[0], d[1], Ja, Jb, i, j, a, b, 4 * p + k, reach[p], limits, out, m)
             continue
         best, kb = np.inf, 0
         for k in range(feat.shape[0]):
             a, b = feat[k, 0], feat[k, 1]
             d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
             if code == 0:  # points: every critical-point pair
-                m = _emit(d0, d1, J[i, a], J[j, b], i, j, a, b, 8 * p + k, limits, out, m)
+                m = _emit(d0, d1, J[i, a], J[j, b], i, j, a, b, 8 * p + k, reach[p], limits, out, m)
             elif d0 * d0 + d1 * d1 < best:  # closest: remember the nearest pair
                 best, kb = d0 * d0 + d1 * d1, k
         if code == 1:
             a, b = feat[kb, 0], feat[kb, 1]
             d0, d1 = P[i, a, 0] - P[j, b, 0], P[i, a, 1] - P[j, b, 1]
-            m = _emit(d0, d1, J[i, a], J[j, b], i, j, a, b, p, limits, out, m)
+            m = _emit(d0, d1, J[i, a], J[j, b], i, j, a, b, p, reach[p], limits, out, m)
     return m
 
 

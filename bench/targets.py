@@ -8,8 +8,9 @@
 3. rnn: the compiled kernel against the numpy substep loop (time, per-step output, trajectory).
 Each returns a dict of plain numbers (speed.json); times are medians [us] unless named otherwise.
 
-The breakdowns reach into package internals (private names) only inside `piece`: one whose
-internals moved is reported as a missing number (None) with the error as its note.
+The breakdowns reach into package internals (private names) only inside `piece` (and the one
+C-call timing of daqp_pieces, guarded the same way): one whose internals moved is reported as a
+missing number (None) with the error as its note.
 """
 
 from __future__ import annotations
@@ -154,16 +155,19 @@ def daqp_pieces(qps: list, dt: float) -> dict:
 
     be = make_backend("daqp")
     be.start(dt)
-    calls, sols, direct_ns = [], [], []
+    calls, sols, direct_ns, moved = [], [], [], None
     clock = time.perf_counter_ns
     for qp in qps:
         structured, args = be.prepare(fresh(qp))
         calls.append(tuple(a.copy() for a in args))
-        if be.path == "c_api":  # time the C call on this step's inputs, then really solve
-            direct = be._direct[structured]
-            t0 = clock()
-            direct.solve(qp.n + qp.m)
-            direct_ns.append(clock() - t0)
+        if be.path == "c_api" and moved is None:  # the C call on this step's inputs, alone
+            try:
+                direct = be._direct[structured]  # (package internals: see the module docstring)
+                t0 = clock()
+                direct.solve(qp.n + qp.m)
+                direct_ns.append(clock() - t0)
+            except (AttributeError, KeyError, TypeError) as error:
+                moved, direct_ns = error, []
         sols.append(timed_solve(be, fresh(qp))[0])
     be = make_backend("daqp")
     be.start(dt)
@@ -177,6 +181,8 @@ def daqp_pieces(qps: list, dt: float) -> dict:
     piece(out, total, partial(timed_solve, be), fresh_args(qps))
     piece(out, prep, lambda: be.prepare, fresh_args(qps), resolve=True)
     out[call] = med_us(direct_ns[20:]) if len(direct_ns) > 20 else None
+    if moved is not None:
+        out.setdefault("notes", {})[call] = f"not measured: {moved!r}"
     own = [s.solver_time for s in sols if s.solver_time is not None]
     out["    of which DAQP's own time"] = float(np.median(own)) * 1e6 if own else None
     parts = [out[k] for k in (total, prep, call)]
@@ -207,13 +213,14 @@ def step_anatomy(ref, every: int = 5) -> dict:
     out: dict = {}
     assemble, kernel = "Builder.assemble", "  _assemble kernel call (returns 2 packed arrays)"
     piece(out, assemble, b.assemble, states)
-    piece(
-        out,
-        kernel,
-        lambda: partial(problem._assemble, b._params, b._table, b.pairs, b._reach, b._feat),
-        [(np.ascontiguousarray(q, float), float(t), b._rows_f, b._rows_i) for q, t in states],
-        resolve=True,
-    )  # fmt: skip
+    fixed = ("_params", "_table", "pairs", "_reach", "_feat")  # the kernel's arguments, q and t
+
+    def kernel_call():  # resolved inside piece: package internals
+        head, rows = [getattr(b, a) for a in fixed], (b._rows_f, b._rows_i)
+        return lambda q, t: problem._assemble(*head, q, t, *rows)
+
+    args = [(np.ascontiguousarray(q, float), float(t)) for q, t in states]
+    piece(out, kernel, kernel_call, args, resolve=True)
     if out[assemble] is not None and out[kernel] is not None:
         out["  views of the packed arrays, QP and Pose"] = out[assemble] - out[kernel]
     out |= daqp_pieces(qps, sc.dt)

@@ -2,15 +2,15 @@
 
 Each step hands DAQP only the barrier rows the builder kept (m, usually far fewer than the
 candidate rows). DAQP factors its Hessian densely in its setup, O(n^3), which dominates at large N
-(5.6 ms of 5.5 ms at grid-128), though H is block diagonal. So by default (structured) the QP goes
-to DAQP in the variables y = R x, R = blockdiag(R_i) with H_i = R_i^T R_i the Cholesky factor of
-each robot's 2 x 2 block: then H = I, which DAQP recognises as diagonal, f becomes R^-T f, every
-row keeps its 4 nonzeros, and of each robot's box the second joint's bound stays a simple bound
-(r11 lb <= y_i1 <= r11 ub) while the first joint's becomes a general row (x_i0 = y_i0 / r00 -
-r01 / (r00 r11) y_i1). The answer is mapped back: x = R^-1 y, the same multipliers for the same
-constraints (a simple bound's scaled by r11). A step whose blocks are not positive definite
-(regularization 0 with a straight elbow) goes dense, as does every step with structured=false:
-dense H, the box as n simple bounds.
+(its setup took 5.6 ms of a 6.5 ms step at grid-128), though H is block diagonal. So by default
+(structured) the QP goes to DAQP in the variables y = R x, R = blockdiag(R_i) with H_i = R_i^T R_i
+the Cholesky factor of each robot's 2 x 2 block: then H = I, which DAQP recognises as diagonal, f
+becomes R^-T f, every row keeps its 4 nonzeros, and of each robot's box the second joint's bound
+stays a simple bound (r11 lb <= y_i1 <= r11 ub) while the first joint's becomes a general row (x_i0
+= y_i0 / r00 - r01 / (r00 r11) y_i1). The answer is mapped back: x = R^-1 y, the same multipliers
+for the same constraints (a simple bound's scaled by r11). A step whose blocks are not positive
+definite (regularization 0 with a straight elbow) goes dense, as does every step with
+structured=false: dense H, the box as n simple bounds.
 
 With warm_start, the previous step's multipliers, mapped to this step's rows through the stable
 row ids, seed DAQP's working set through its sense argument (the bits daqp.solve's dual_start
@@ -91,8 +91,7 @@ class DAQP(Backend):
     }
 
     def reset(self) -> None:
-        eps, max_iter = self.settings["eps"], self.settings["max_iter"]
-        self._kwargs = daqp_settings(eps, max_iter)
+        self._kwargs = daqp_settings(self.settings["eps"], self.settings["max_iter"])
         self._api = daqp_capi.load() if self.settings["c_api"] else None
         self._candidates = -1  # R the buffers were made for
         self._forget()
@@ -122,7 +121,7 @@ class DAQP(Backend):
         self._candidates, self._direct = R, {}
         self._forget()
         if self._api is not None:
-            settings = self._api.settings(self.settings["eps"], self.settings["max_iter"])
+            settings = self._api.settings(self._kwargs)
             for structured, H, ms in ((True, self._eye, N), (False, self._dense, n)):
                 kept = (H, self._f, self._A, self._bu, self._bl, self._sense)
                 self._direct[structured] = self._api.direct(settings, ms, *kept)

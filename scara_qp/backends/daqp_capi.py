@@ -26,8 +26,13 @@ from importlib import metadata
 
 import numpy as np
 
-# Offsets in the layouts above: settings as float64 / int32 words, result as int32 / float64.
-PRIMAL_TOL, DUAL_TOL, ITER_LIMIT = 0, 1, 11
+# Where the layouts above put the settings the backend sets (daqp.solve's keyword names: word
+# index in the struct viewed as that type) and the result's fields (int32 / float64 words).
+SETTINGS = {
+    "primal_tol": (np.float64, 0),
+    "dual_tol": (np.float64, 1),
+    "iter_limit": (np.int32, 11),
+}
 EXITFLAG, ITER, SOLVE_TIME, SETUP_TIME = 8, 9, 6, 7
 # Struct buffers are larger than the structs, so a field a patch release appends stays in them.
 WORDS = 64
@@ -75,15 +80,19 @@ class API:
         self.defaults = np.zeros(WORDS)
         fill(self.defaults.ctypes.data)
 
-    def settings(self, eps: float | None, max_iter: int | None) -> np.ndarray:
-        """A settings struct: the defaults, eps as primal_tol and dual_tol, max_iter as
-        iter_limit (the translation of daqp.daqp_settings)."""
+    def settings(self, given: dict[str, float]) -> np.ndarray:
+        """A settings struct: the defaults with `given` written in, keyed by daqp.solve's
+        keyword names (as daqp.daqp_settings makes them; SETTINGS lists those known)."""
         s = self.defaults.copy()
-        if eps is not None:
-            s[PRIMAL_TOL] = s[DUAL_TOL] = eps
-        if max_iter is not None:
-            s.view(np.int32)[ITER_LIMIT] = max_iter
+        for key, value in given.items():
+            kind, word = SETTINGS[key]
+            s.view(kind)[word] = value
         return s
+
+    def default(self, key: str) -> float:
+        """DAQP's default for one of SETTINGS, read where the layout puts it."""
+        kind, word = SETTINGS[key]
+        return self.defaults.view(kind)[word].item()
 
     def direct(self, settings: np.ndarray, ms: int, *arrays: np.ndarray) -> Direct:
         return Direct(self.quadprog, settings, ms, *arrays)
@@ -100,8 +109,8 @@ def load() -> API | None:
         api = API(ctypes.CDLL(daqp.__file__))
     except (ImportError, OSError, AttributeError, metadata.PackageNotFoundError):
         return None
-    d = api.defaults
-    if (d[PRIMAL_TOL], d[DUAL_TOL], d.view(np.int32)[ITER_LIMIT]) != (1e-6, 1e-12, 10000):
+    documented = {"primal_tol": 1e-6, "dual_tol": 1e-12, "iter_limit": 10000}
+    if any(api.default(key) != value for key, value in documented.items()):
         return None
     return api if _agrees(api, daqp.solve) else None
 
@@ -117,9 +126,9 @@ def _agrees(api: API, solve) -> bool:
     bu = np.concatenate([np.full(n, 0.5), 0.1 * rng.normal(size=m)])
     bl = np.concatenate([np.full(n, -0.5), np.full(m, -1e30)])
     sense = np.zeros(n + m, dtype=np.intc)
-    for limit in (None, 1):
-        x, _, flag, info = solve(H, f, A, bu, bl, sense, **({"iter_limit": limit} if limit else {}))
-        direct = api.direct(api.settings(None, limit), n, H, f, A, bu, bl, sense.copy())
+    for given in ({}, {"iter_limit": 1}):
+        x, _, flag, info = solve(H, f, A, bu, bl, sense, **given)
+        direct = api.direct(api.settings(given), n, H, f, A, bu, bl, sense.copy())
         flag2, its2, _ = direct.solve(n + m)
         same = np.array_equal(x, direct.x) and (flag < 0 or np.array_equal(info["lam"], direct.lam))
         if not (same and flag == flag2 and info["iterations"] == its2):

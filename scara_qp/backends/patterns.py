@@ -60,8 +60,8 @@ class Window:
     (grid-128: 23,496 candidates for about 190 rows present). A window holds the rows present
     when it was (re)built plus the earlier window's, as long as that stays within SLACK times
     the rows present plus SPARE; so the workspace is rebuilt only when a row outside it appears
-    (on about 1% of the steps at N = 32). Rows of the window absent this step are inert (zero
-    values, an infinite bound)."""
+    (0.3% of the steps at grid-32 in results/speed.md). Rows of the window absent this step are
+    inert (zero values, an infinite bound)."""
 
     SLACK, SPARE = 2, 16
 

@@ -118,7 +118,7 @@ class PIQP(Backend):
     def solve(self, qp: QP) -> Solution:
         sparse = self.settings["sparse"]
         if sparse:
-            if self._window.refresh(qp) or qp.n != self._n:
+            if self._window.refresh(qp):  # (a new n or candidate table is a new window)
                 self._setup_tables(qp)
         elif qp.n != self._n or not same_pattern(self._candidates, qp):
             self._setup_tables(qp)

@@ -13,7 +13,7 @@ import io
 import json
 from pathlib import Path
 
-from scara_qp.outputs import atomic_write
+from scara_qp.simulation.outputs import atomic_write
 
 STATS = ("min", "median", "iqr", "max", "mean", "stddev", "rounds")
 COLUMNS = (

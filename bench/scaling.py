@@ -1,10 +1,10 @@
 """Target 4: whole-step time against the number of robots N for line-N and grid-N (cull on).
 
 Each (family, N, backend) is one short closed-loop run of scara_qp.simulate (STEPS steps); the
-step time is simulate's own step_ns (build + solve + apply + Euler + distances), summarised
-after WARMUP steps. A run predicted to take more than `cap_s` (from a PROBE-step run, setup
-included) is skipped, and so is every larger N of that backend and family; a run that would
-overrun the study's total budget is skipped too. Every skip is a row with its reason.
+step time is simulate's own step_ns (build + solve + apply + Euler + distances), summarised after
+WARMUP steps. A run predicted to take more than `cap_s` (from a PROBE-step run, setup included)
+is skipped, and so is every larger N of that backend and family; a run that would overrun the
+study's total budget is skipped too. Every skip is a row with its reason.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import numpy as np
 import pandas as pd
 
 from scara_qp.backends import make_backend
-from scara_qp.problem import Builder
-from scara_qp.simulate import simulate
+from scara_qp.model.problem import Builder
+from scara_qp.simulation.simulate import simulate
 
 from .common import FAST, KIND, load, log_slope
 

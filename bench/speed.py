@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scara_qp.environment import cpu_model
-from scara_qp.outputs import atomic_write, versions
+from scara_qp.simulation.outputs import atomic_write, versions
+from scara_qp.study.environment import cpu_model
 
 from . import scaling
 from .capsules import capsules_target
@@ -52,7 +52,7 @@ def scaling_target(steps: int, cap_s: float, budget_s: float, out: Path, sizes) 
     table = scaling.run(steps=steps, cap_s=cap_s, budget_s=budget_s, sizes=sizes, progress=log)
     atomic_write(out / "scaling.csv", table.to_csv(index=False))
     from scara_qp import plots
-    from scara_qp.scenario import load as load_scenario
+    from scara_qp.model.scenario import load as load_scenario
 
     done = table[table["step_us_median"].notna()]
     for family, name in (("grid", "scaling"), ("line", "scaling-line")):

@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from scara_qp.backends import make_backend, timed_solve
+from scara_qp.backends.kkt import residuals, violation_and_active
 from scara_qp.backends.patterns import Window
-from scara_qp.clearance import metric_pairs, pair_gaps
-from scara_qp.kkt import residuals, violation_and_active
-from scara_qp.problem import Builder
-from scara_qp.simulate import simulate
+from scara_qp.model.clearance import metric_pairs, pair_gaps
+from scara_qp.model.problem import Builder
+from scara_qp.simulation.simulate import simulate
 
 from .baselines import loop_build, naive_run
 from .common import (
@@ -203,8 +203,8 @@ def step_anatomy(ref, every: int = 5) -> dict:
     """Median cost [us] of each piece of the package's N = 3 step, each timed alone on the
     recorded states (indented names are parts of the piece above), then the bookkeeping that
     simulate does off the timed path."""
-    from scara_qp import problem
-    from scara_qp import simulate as sim
+    from scara_qp.model import problem
+    from scara_qp.simulation import simulate as sim
 
     sc = ref.scenario
     b = Builder(sc)

@@ -9,7 +9,7 @@ import os
 import sys
 from pathlib import Path
 
-from scara_qp.outputs import atomic_write
+from scara_qp.simulation.outputs import atomic_write
 
 
 def phases(text: str) -> dict[str, float]:

@@ -41,7 +41,7 @@ fig = scara_qp.plots.compare_panels({k: r.record for k, r in runs.items()})
 scara_qp.plots.save(fig, out / "compare", ["png", "pdf"])
 
 sc = scara_qp.load("paper-encounter", overrides)
-trace = scara_qp.simulate(sc, scara_qp.make_backend("daqp"), keep_qps=True)
+trace = scara_qp.simulation.simulate(sc, scara_qp.make_backend("daqp"), keep_qps=True)
 scara_qp.write_qps(trace, out / "qps.npz")
 with np.load(out / "qps.npz", allow_pickle=False) as qps:
     print(f"{qps['t'].size} QPs, {qps['h'].size} rows in all -> {out / 'qps.npz'}")

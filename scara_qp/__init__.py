@@ -11,24 +11,20 @@ from importlib import import_module
 from typing import Any
 
 from .backends import Backend, make_backend
-from .errors import BackendError, ConfigError, ScaraQPError
-from .metrics import summarize
-from .problem import QP, Builder, build_qp
-from .scenario import Scenario, load
-from .simulate import Trace, simulate
-
-__version__ = "0.1.0"
+from .core import BackendError, ConfigError, ScaraQPError, __version__
+from .model import QP, Builder, Scenario, build_qp, load
+from .simulation import Trace, simulate, summarize
 
 # The names that need pandas or matplotlib, loaded on first use: name -> its module.
 _LAZY = {
     "Result": "api",
     "bench": "api",
-    "plots": "plots",
-    "qp_arrays": "outputs",
-    "read_sweep": "sweep",
+    "plots": "study.plots",
+    "qp_arrays": "simulation.outputs",
+    "read_sweep": "study.sweep",
     "run": "api",
-    "run_sweep": "harness",
-    "write_qps": "outputs",
+    "run_sweep": "study.harness",
+    "write_qps": "simulation.outputs",
 }
 __all__ = [
     "QP",
@@ -53,7 +49,7 @@ def __getattr__(name: str) -> Any:
     if name not in _LAZY:
         raise AttributeError(f"module 'scara_qp' has no attribute {name!r}")
     module = import_module(f".{_LAZY[name]}", __name__)
-    value = module if _LAZY[name] == name else getattr(module, name)
+    value = module if _LAZY[name].rpartition(".")[2] == name else getattr(module, name)
     globals()[name] = value
     return value
 

@@ -22,10 +22,10 @@ from typing import Any
 import pandas as pd
 
 from .backends import Backend, make_backend
-from .metrics import summarize
-from .outputs import steps_csv, trace_csv, write_run
-from .scenario import Scenario, apply_overrides, load, validate
-from .simulate import Trace, simulate
+from .model.scenario import Scenario, apply_overrides, load, validate
+from .simulation.metrics import summarize
+from .simulation.outputs import steps_csv, trace_csv, write_run
+from .simulation.simulate import Trace, simulate
 
 
 @dataclass(frozen=True)
@@ -84,8 +84,8 @@ def bench(
     if there) and return its table, one row per run: harness.run_sweep on sweep.read_sweep
     (quick: as `bench --quick`), options (workers, scheduler, ...) passed to run_sweep. The
     population statistics of the table: scara_qp.population.statistics(per_run(table))."""
-    from .harness import run_sweep
-    from .sweep import read_sweep
+    from .study.harness import run_sweep
+    from .study.sweep import read_sweep
 
     sweep = read_sweep(None if sweep_file is None else str(sweep_file), quick=quick)
     return run_sweep(sweep, Path(out), **options)

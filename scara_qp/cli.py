@@ -8,11 +8,11 @@ import re
 import sys
 from pathlib import Path
 
-from . import __version__
-from .errors import ConfigError, ScaraQPError
-from .integrity import MARKER, check_owned, locked
-from .scenario import MODELS
-from .writable import out_file, out_folder
+from .core.errors import ConfigError, ScaraQPError
+from .core.version import __version__
+from .core.writable import out_file, out_folder
+from .model.scenario import MODELS
+from .study.integrity import MARKER, check_owned, locked
 
 RUN_FILES = ("trace.csv", "steps.csv", "summary.json")  # what run --out writes
 BENCH_FILES = (
@@ -51,7 +51,7 @@ def _set_arg(p: argparse.ArgumentParser) -> None:
 
 def _load(args: argparse.Namespace):
     from .backends import make_backend
-    from .scenario import load
+    from .model.scenario import load
 
     return load(args.scenario, args.overrides, args.model), make_backend(args.backend)
 
@@ -73,9 +73,9 @@ def _progress(total: int, label: str):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .metrics import summarize
-    from .outputs import write_run
-    from .simulate import simulate
+    from .simulation.metrics import summarize
+    from .simulation.outputs import write_run
+    from .simulation.simulate import simulate
 
     out = None if args.out is None else out_folder(args.out, RUN_FILES)
     sc, backend = _load(args)
@@ -95,8 +95,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_dump(args: argparse.Namespace) -> int:
-    from .outputs import QP_FORMATS, require_pyarrow, write_qps
-    from .simulate import simulate
+    from .simulation.outputs import QP_FORMATS, require_pyarrow, write_qps
+    from .simulation.simulate import simulate
 
     suffix = Path(args.out).suffix.lstrip(".")
     fmt = args.format or (suffix if suffix in QP_FORMATS else "npz")
@@ -114,7 +114,8 @@ def cmd_dump(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     from .backends import REGISTRY, installed
-    from .scenario import FAMILIES, preset_names
+    from .model import families
+    from .model.scenario import preset_names
 
     if args.markdown:
         print(backends_markdown())
@@ -122,7 +123,7 @@ def cmd_list(args: argparse.Namespace) -> int:
     print("presets:")
     for name in preset_names():
         print(f"  {name}")
-    print(f"  generated: {FAMILIES}")
+    print(f"  generated: {families.describe()}")
     print("backends:")
     for name, cls in REGISTRY.items():
         opts = ", ".join(f"{k}={o.default}" for k, o in cls.options.items()) or "no options"
@@ -153,15 +154,15 @@ def backends_markdown() -> str:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .environment import environment
-    from .harness import run_sweep
-    from .plots import FORMATS as FIGURE_FORMATS
-    from .publish import write_report
-    from .sweep import read_sweep
+    from .study.environment import environment
+    from .study.harness import run_sweep
+    from .study.plots import FORMATS as FIGURE_FORMATS
+    from .study.publish import write_report
+    from .study.sweep import read_sweep
 
     out = out_folder(args.out, BENCH_FILES, BENCH_FOLDERS)
     if args.scheduler:
-        from .distributed import require_dask
+        from .study.distributed import require_dask
 
         require_dask()
     formats = tuple(args.format.split(","))
@@ -235,8 +236,8 @@ def _sweep_progress(total: int, label: str):
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from .outputs import atomic_write
-    from .scenario import load
+    from .model.scenario import load
+    from .simulation.outputs import atomic_write
 
     out = out_file(args.out, (".toml",))
     sc = load(args.family, args.overrides)
@@ -246,7 +247,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
-    from .animate import animate_run
+    from .study.animate import animate_run
 
     if args.fps < 1:
         raise ConfigError("--fps", str(args.fps), "must be a positive integer")

@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 
 import scara_qp
-from scara_qp.metrics import summarize
-from scara_qp.outputs import TRACE_COLUMNS
+from scara_qp.simulation.metrics import summarize
+from scara_qp.simulation.outputs import TRACE_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,9 +33,9 @@ def test_all_names_exist_and_cover_the_api() -> None:
     """Every exported name is the function or class, not a submodule of the same name (a
     submodule imported later rebinds the package attribute), plots excepted."""
     import scara_qp.api  # noqa: F401 - load the submodules whose names clash
-    import scara_qp.harness  # noqa: F401
-    import scara_qp.simulate  # noqa: F401
-    import scara_qp.sweep  # noqa: F401
+    import scara_qp.simulation.simulate  # noqa: F401
+    import scara_qp.study.harness  # noqa: F401
+    import scara_qp.study.sweep  # noqa: F401
 
     for name in scara_qp.__all__:
         value = getattr(scara_qp, name)

@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 from conftest import contact_qps
 
-from scara_qp import scenario
 from scara_qp.backends import REGISTRY, Status, daqp_capi, make_backend, reference
 from scara_qp.backends import daqp as daqp_backend
 from scara_qp.backends import piqp as piqp_backend
 from scara_qp.backends import quadprog as quadprog_backend
 from scara_qp.backends.base import failed
+from scara_qp.backends.kkt import residuals
 from scara_qp.backends.qpsolvers import make_qpsolvers_backend
-from scara_qp.errors import BackendError
-from scara_qp.kkt import residuals
-from scara_qp.problem import QP, Builder
-from scara_qp.scenario import MODELS
+from scara_qp.core.errors import BackendError
+from scara_qp.model import scenario
+from scara_qp.model.problem import QP, Builder
+from scara_qp.model.scenario import MODELS
 
 qpsolvers = pytest.importorskip("qpsolvers")
 

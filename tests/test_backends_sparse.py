@@ -1,7 +1,7 @@
 """osqp, clarabel and proxqp backends against quadprog (a dual active-set solver, called directly).
 
 quadprog is independent of all three. Tolerances: x to X_TOL at eps = 1e-9 and KKT residuals
-(scara_qp.kkt.residuals) under KKT_TOL. Clarabel's x gets CLARABEL_X_TOL: an interior point
+(scara_qp.backends.kkt.residuals) under KKT_TOL. Clarabel's x gets CLARABEL_X_TOL: an interior point
 stopping at a relative gap of 1e-9 leaves x off by up to ~3e-6 along the weak directions of H
 (eigenvalues down to ~1e-2), while its residuals stay ~1e-9.
 """
@@ -15,15 +15,15 @@ import numpy as np
 import pytest
 from conftest import contact_qps, random_qps
 
-from scara_qp import scenario
 from scara_qp.backends import Status, make_backend
 from scara_qp.backends import clarabel as clarabel_backend
 from scara_qp.backends import osqp as osqp_backend
 from scara_qp.backends import proxqp as proxqp_backend
+from scara_qp.backends.kkt import residuals
 from scara_qp.backends.patterns import Window
-from scara_qp.errors import BackendError
-from scara_qp.kkt import residuals
-from scara_qp.problem import QP, Builder
+from scara_qp.core.errors import BackendError
+from scara_qp.model import scenario
+from scara_qp.model.problem import QP, Builder
 
 quadprog = pytest.importorskip("quadprog")
 

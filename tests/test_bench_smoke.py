@@ -17,9 +17,9 @@ import pytest
 
 from scara_qp.backends import REGISTRY, available, parse_spec
 from scara_qp.cli import main
-from scara_qp.harness import KEY_COLUMNS
-from scara_qp.scenario import MODELS
-from scara_qp.sweep import read_sweep
+from scara_qp.model.scenario import MODELS
+from scara_qp.study.harness import KEY_COLUMNS
+from scara_qp.study.sweep import read_sweep
 
 SWEEP = """\
 name = "smoke"

@@ -7,11 +7,11 @@ from functools import cache
 import numpy as np
 import pytest
 
-from scara_qp import scenario
 from scara_qp.backends import REGISTRY, available, make_backend
-from scara_qp.metrics import per_robot_tracking, summarize
-from scara_qp.outputs import trace_csv
-from scara_qp.simulate import Trace, simulate
+from scara_qp.model import scenario
+from scara_qp.simulation.metrics import per_robot_tracking, summarize
+from scara_qp.simulation.outputs import trace_csv
+from scara_qp.simulation.simulate import Trace, simulate
 
 BACKENDS = available()
 EXACT = [b for b in BACKENDS if REGISTRY[b].exact]
@@ -95,8 +95,8 @@ def test_advance_applies_clipped_command_and_records() -> None:
     """simulate's compiled step end against numpy: clip to the box, explicit Euler into the next
     row, the end effectors, the two distances; nothing written for a non-finite or mis-sized x,
     no row past the last."""
-    from scara_qp.clearance import metric_pairs, min_distances, pair_gaps
-    from scara_qp.simulate import _advance
+    from scara_qp.model.clearance import metric_pairs, min_distances, pair_gaps
+    from scara_qp.simulation.simulate import _advance
 
     sc = scenario.load("paper-encounter")
     pose, pairs = sc.arms.forward(sc.q0), metric_pairs(sc.arms)

@@ -7,9 +7,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from scara_qp.errors import ScaraQPError
-from scara_qp.harness import run_sweep
-from scara_qp.sweep import read_sweep
+from scara_qp.core.errors import ScaraQPError
+from scara_qp.study.harness import run_sweep
+from scara_qp.study.sweep import read_sweep
 
 SWEEP = """
 name = "dask"

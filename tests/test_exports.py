@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import qpsolvers
 
-from scara_qp import scenario
 from scara_qp.cli import main
-from scara_qp.outputs import CONVENTION
+from scara_qp.model import scenario
+from scara_qp.simulation.outputs import CONVENTION
 
 SCENARIO, S, N = "paper-encounter", 50, 3
 

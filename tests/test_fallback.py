@@ -1,4 +1,4 @@
-"""The fallback's answer, not only its count: the slack-relaxed QP of scara_qp.fallback against
+"""The fallback's answer, not only its count: the slack-relaxed QP of backends.fallback against
 independent solves (quadprog for the QPs, HiGHS through scipy for the least slack).
 
 With one slack s >= 0 on every barrier row and the penalty P(s) = W2 s^2 / 2 + W1 s:
@@ -21,9 +21,9 @@ import quadprog
 from conftest import contact_qps
 from scipy.optimize import linprog
 
-from scara_qp import fallback
-from scara_qp.fallback import relaxed_solve
-from scara_qp.problem import QP
+from scara_qp.backends import fallback
+from scara_qp.backends.fallback import relaxed_solve
+from scara_qp.model.problem import QP
 
 
 def qp_solve(qp: QP, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,7 +1,7 @@
 """Fuzzing (issue: reliability): random valid scenarios, every backend, a few hundred steps.
 
-Hypothesis builds the raw scenario table the way scara_qp/generate.py does (bases on a jittered
-grid, so distinct; one circle, line or hold per robot inside its reachable annulus; q0 from IK;
+Hypothesis builds the raw scenario table the way model/generate.py does (bases on a jittered grid,
+so distinct; one circle, line or hold per robot inside its reachable annulus; q0 from IK;
 allow_unsafe_start = false), and lets scenario.validate filter what it rejects (an unsafe start,
 a line that cuts the inner hole). Each scenario runs 200 steps (dt 1e-3, duration 0.2) with
 every registered backend at its default settings: no exception, nothing non-finite, commands
@@ -32,10 +32,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from scara_qp import scenario
 from scara_qp.backends import PROFILES, REGISTRY, Status, available, make_backend
-from scara_qp.errors import ConfigError
-from scara_qp.simulate import FALLBACKS, Trace, simulate
+from scara_qp.core.errors import ConfigError
+from scara_qp.model import scenario
+from scara_qp.simulation.simulate import FALLBACKS, Trace, simulate
 
 BACKENDS = available()
 EXACT = [b for b in BACKENDS if REGISTRY[b].exact]

@@ -1,9 +1,9 @@
-"""Tests of scara_qp.geometry against brute force and independent closed forms."""
+"""Tests of scara_qp.model.geometry against brute force and independent closed forms."""
 
 import numpy as np
 import pytest
 
-from scara_qp.geometry import segment_closest, segment_distance
+from scara_qp.model.geometry import segment_closest, segment_distance
 
 # ---------------------------------------------------------------------------------------------
 # Independent references (written here, sharing no code with the module under test).

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scara_qp import scenario
-from scara_qp.kinematics import Arms
-from scara_qp.trajectory import from_specs
+from scara_qp.model import scenario
+from scara_qp.model.kinematics import Arms
+from scara_qp.model.trajectory import from_specs
 
 FD_STEP = 1e-6
 
@@ -305,7 +305,7 @@ def test_kernel_cache_folder_follows_the_sources(
     """numba's cache is keyed on the caller's file alone; jit keys its folder on a digest of
     every source of the package: the same folder for the same sources (under NUMBA_CACHE_DIR
     when set), another one once any source changes."""
-    from scara_qp import jit
+    from scara_qp.core import jit
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     first = jit._cache_dir()

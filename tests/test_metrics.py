@@ -11,12 +11,14 @@ from functools import cache
 import numpy as np
 import pytest
 
-from scara_qp import harness, metrics, scenario
-from scara_qp.clearance import metric_pairs, min_distances, pair_distances
-from scara_qp.kinematics import Arms
-from scara_qp.kkt import constraint_violation, residuals
-from scara_qp.problem import QP
-from scara_qp.simulate import FALLBACKS, Trace
+from scara_qp.backends.kkt import constraint_violation, residuals
+from scara_qp.model import scenario
+from scara_qp.model.clearance import metric_pairs, min_distances, pair_distances
+from scara_qp.model.kinematics import Arms
+from scara_qp.model.problem import QP
+from scara_qp.simulation import metrics
+from scara_qp.simulation.simulate import FALLBACKS, Trace
+from scara_qp.study import harness
 
 D0 = 0.03  # paper-free's safety.d0
 
@@ -363,8 +365,8 @@ def test_min_distances_straight_arms_facing(offset: float) -> None:
 def test_min_distances_pruned_scan_is_exact(name: str) -> None:
     """The gaps are lower bounds of each pair's distances, and the scan that stops on them
     returns the brute-force minima over every robot pair, on random configurations."""
-    from scara_qp import scenario
-    from scara_qp.clearance import pair_gaps
+    from scara_qp.model import scenario
+    from scara_qp.model.clearance import pair_gaps
 
     sc = scenario.load(name)
     arms, rng = sc.arms, np.random.default_rng(11)

@@ -13,12 +13,13 @@ from matplotlib.colors import to_hex, to_rgb
 from matplotlib.figure import Figure
 from PIL import Image
 
-from scara_qp import scenario
-from scara_qp.animate import _discs, animate_run
 from scara_qp.backends import REGISTRY, make_backend
-from scara_qp.errors import ScaraQPError
-from scara_qp.outputs import write_run
-from scara_qp.plots import (
+from scara_qp.core.errors import ScaraQPError
+from scara_qp.model import scenario
+from scara_qp.simulation.outputs import write_run
+from scara_qp.simulation.simulate import Trace, simulate
+from scara_qp.study.animate import _discs, animate_run
+from scara_qp.study.plots import (
     backend_color,
     compare_panels,
     k0_comparison,
@@ -27,8 +28,7 @@ from scara_qp.plots import (
     save,
     scaling,
 )
-from scara_qp.simulate import Trace, simulate
-from scara_qp.sweep import read_sweep
+from scara_qp.study.sweep import read_sweep
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ pytest.importorskip("pyarrow")
 from qpbenchmark.results import Results  # noqa: E402
 from qpbenchmark.run import run  # noqa: E402
 
-from scara_qp.qpbench import ScaraQP, ranking_markdown, sequence_file  # noqa: E402
+from scara_qp.study.qpbench import ScaraQP, ranking_markdown, sequence_file  # noqa: E402
 
 
 def test_qpbenchmark_runs_on_a_sequence(tmp_path: Path) -> None:

@@ -11,9 +11,11 @@ from conftest import contact_qps
 
 import scara_qp.backends.reference as reference
 from scara_qp.backends import make_backend
-from scara_qp.scenario import load
+from scara_qp.model.scenario import load
 
-sim = importlib.import_module("scara_qp.simulate")  # the module; scara_qp.simulate is the function
+sim = importlib.import_module(
+    "scara_qp.simulation.simulate"
+)  # the module; scara_qp.simulation.simulate is the function
 
 
 @pytest.mark.parametrize(

@@ -22,14 +22,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scara_qp import scenario
 from scara_qp.backends import Backend, Solution, Status, available, make_backend
 from scara_qp.backends.base import failed
+from scara_qp.backends.fallback import relaxed_solve
 from scara_qp.cli import main
-from scara_qp.fallback import relaxed_solve
-from scara_qp.harness import step_success
-from scara_qp.problem import QP, Builder
-from scara_qp.simulate import FALLBACKS, Trace, simulate
+from scara_qp.model import scenario
+from scara_qp.model.problem import QP, Builder
+from scara_qp.simulation.simulate import FALLBACKS, Trace, simulate
+from scara_qp.study.harness import step_success
 
 BACKENDS = available()
 RELAXED, STOP = FALLBACKS.index("relaxed"), FALLBACKS.index("stop")
@@ -65,7 +65,7 @@ def assert_user_error(rc: int, err: str, *fragments: str) -> None:
 def base_text() -> str:
     """The paper-encounter preset as text, with a 10-step duration (a case that wrongly passes
     validation then runs briefly instead of for 10 s)."""
-    text = (resources.files("scara_qp") / "presets" / "paper-encounter.toml").read_text()
+    text = (resources.files("scara_qp.model") / "presets" / "paper-encounter.toml").read_text()
     assert "duration = 10.0\n" in text
     return text.replace("duration = 10.0\n", "duration = 0.01\n")
 
@@ -299,7 +299,7 @@ def test_bad_scenario_file_fails_before_any_run(
             (
                 "paper-fre: not a scenario file, a preset",
                 "presets: paper-encounter, paper-free",
-                "line-N, grid-N",
+                "line-N (N = 2..128), grid-N",
             ),
         ),
         ("line-1", ("line-1: N must be in 2..128, got 1",)),
@@ -843,11 +843,11 @@ def check_finite_and_explained(tr: Trace, sc: scenario.Scenario) -> None:
 
 def test_hard_cases_are_hard() -> None:
     """Each case is what its name says, before any backend runs."""
-    from scara_qp.clearance import guarded_distance
+    from scara_qp.model.clearance import guarded_distance
 
     for case in HARD_CASES:
         sc = hard_scenario(case)
-        dist = guarded_distance(sc, sc.q0)[0]
+        dist = guarded_distance(sc.arms, sc.q0, sc.model, sc.link_radius)[0]
         qp = Builder(sc).build(sc.q0, 0.0)
         if case.startswith("singular"):
             assert abs(math.sin(sc.q0[0, 1])) < 1e-6  # robot 0 straight or folded
@@ -890,7 +890,7 @@ def test_hard_step(case: str, backend: str) -> None:
 def test_stop_fallback_when_the_relaxed_qp_fails_too(monkeypatch: pytest.MonkeyPatch) -> None:
     """An infeasible QP whose relaxed QP cannot be solved either (Clarabel raising inside the
     fallback): the arms hold still, the step says stop, and the run goes on."""
-    import scara_qp.fallback as fallback
+    import scara_qp.backends.fallback as fallback
 
     def broken(*args, **kwargs):
         raise RuntimeError("clarabel unavailable")
@@ -1140,8 +1140,8 @@ def no_simulation(monkeypatch: pytest.MonkeyPatch) -> list[str]:
         calls.append(sc.name)
         raise AssertionError("a simulation started before the output check")
 
-    # the modules themselves (scara_qp.simulate as an attribute is the exported function)
-    for module in ("scara_qp.simulate", "scara_qp.harness"):
+    # the modules themselves (scara_qp.simulation.simulate as an attribute is the exported function)
+    for module in ("scara_qp.simulation.simulate", "scara_qp.study.harness"):
         monkeypatch.setattr(importlib.import_module(module), "simulate", forbidden)
     return calls
 
@@ -1383,7 +1383,7 @@ def test_a_byte_order_mark_is_read_past(tmp_path: Path) -> None:
     a = scenario.load(str(tmp_path / "bom.toml"))
     assert a.raw == scenario.load(str(tmp_path / "plain.toml")).raw
     (tmp_path / "sweep.toml").write_bytes(b"\xef\xbb\xbf" + SWEEP.encode())
-    from scara_qp.sweep import read_sweep
+    from scara_qp.study.sweep import read_sweep
 
     assert read_sweep(str(tmp_path / "sweep.toml")).name == "tiny"
 
@@ -1442,7 +1442,7 @@ def test_a_cut_or_edited_summary_csv_is_refused(
 def test_a_second_bench_into_a_locked_folder_is_refused(
     finished_bench: tuple[Path, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    from scara_qp.integrity import locked
+    from scara_qp.study.integrity import locked
 
     sweep, done = finished_bench
     out = _copy(done, tmp_path / "out")
@@ -1476,24 +1476,24 @@ def test_bench_refuses_a_folder_it_did_not_make(
 def test_failed_runs_exit_3_and_run_again_on_resume(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import scara_qp.harness
+    import scara_qp.study.harness
     from scara_qp.cli import EXIT_FAILED_RUNS
 
     sweep = tmp_path / "sweep.toml"
     sweep.write_text(SWEEP)
     out = tmp_path / "out"
-    real = scara_qp.harness.simulate
+    real = scara_qp.study.harness.simulate
 
     def flaky(sc, backend, **kwargs):  # quadprog's runs fail this time (a transient fault)
         if backend.name == "quadprog":
             raise MemoryError("transient")
         return real(sc, backend, **kwargs)
 
-    monkeypatch.setattr(scara_qp.harness, "simulate", flaky)
+    monkeypatch.setattr(scara_qp.study.harness, "simulate", flaky)
     rc, out_text, err = cli(capsys, "bench", str(sweep), "--out", str(out), "--quick")
     assert rc == EXIT_FAILED_RUNS == 3
     assert "(2 failed runs)" in out_text and "2 of 4 runs failed" in err
-    monkeypatch.setattr(scara_qp.harness, "simulate", real)
+    monkeypatch.setattr(scara_qp.study.harness, "simulate", real)
     rc, out_text, err = cli(capsys, "bench", str(sweep), "--out", str(out), "--quick")
     assert rc == 0 and "(0 failed runs)" in out_text, err
     assert [x for x in err.splitlines() if x.startswith("[")] == ["[3/4]", "[4/4]"]

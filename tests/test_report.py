@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from scara_qp.report import (
+from scara_qp.study.report import (
     ACCURACY,
     LATEX_PACKAGES,
     TIMING,

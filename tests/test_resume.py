@@ -21,13 +21,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import scara_qp.harness as harness
-import scara_qp.outputs as outputs
+import scara_qp.simulation.outputs as outputs
+import scara_qp.study.harness as harness
 from scara_qp.cli import main
-from scara_qp.harness import KEY_COLUMNS, ResultsError, read_results, run_sweep
-from scara_qp.integrity import DIGEST, MARKER, mark, sign_rows
-from scara_qp.outputs import atomic_write
-from scara_qp.sweep import read_sweep
+from scara_qp.simulation.outputs import atomic_write
+from scara_qp.study.harness import KEY_COLUMNS, ResultsError, read_results, run_sweep
+from scara_qp.study.integrity import DIGEST, MARKER, mark, sign_rows
+from scara_qp.study.sweep import read_sweep
 
 pytestmark = pytest.mark.filterwarnings("ignore")  # solvers' chatter on hard steps
 

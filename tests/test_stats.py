@@ -10,10 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from scara_qp import stats
-from scara_qp.metrics import SAFETY_TOL
-from scara_qp.population import per_run, statistics, tables
-from scara_qp.report import contestants, ranking
+from scara_qp.simulation.metrics import SAFETY_TOL
+from scara_qp.study import stats
+from scara_qp.study.population import per_run, statistics, tables
+from scara_qp.study.report import contestants, ranking
 
 
 def test_median_and_rate_with_their_intervals() -> None:

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-import scara_qp.harness as harness
-from scara_qp.environment import provenance
-from scara_qp.errors import ConfigError
-from scara_qp.harness import read_results, reusable, run_sweep
-from scara_qp.scenario import load
-from scara_qp.sweep import population, read_sweep
+import scara_qp.study.harness as harness
+from scara_qp.core.errors import ConfigError
+from scara_qp.model.scenario import load
+from scara_qp.study.environment import provenance
+from scara_qp.study.harness import read_results, reusable, run_sweep
+from scara_qp.study.sweep import population, read_sweep
 
 BASE = """\
 name = "ids"

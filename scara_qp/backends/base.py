@@ -9,8 +9,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import BackendError
-from ..problem import QP
+from ..core.errors import BackendError
+from ..model.problem import QP
 
 
 class Status(StrEnum):

@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..problem import QP
-from . import register
+from ..model.problem import QP
 from .base import EPS, Backend, Option, Solution, Status, failed
 from .patterns import Window, candidate_matrix, triu_blocks, triu_values
+from .registry import register
 
 # Every clarabel.SolverStatus member (clarabel 0.11), by name.
 STATUS = {

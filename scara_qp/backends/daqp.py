@@ -32,10 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from ..jit import njit
-from ..problem import QP
-from . import daqp_capi, register
+from ..core.jit import njit
+from ..model.problem import QP
+from . import daqp_capi
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
+from .registry import register
 
 DAQP_INF = 1e30  # DAQP treats bounds at or beyond this as absent
 _COLD = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))  # no warm start

@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import BackendError
-from ..problem import QP
-from . import register
+from ..core.errors import BackendError
+from ..model.problem import QP
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
 from .patterns import Window, candidate_matrix, triu_blocks, triu_values
+from .registry import register
 
 # Every osqp.SolverStatus member (osqp 1.x), by name.
 STATUS = {

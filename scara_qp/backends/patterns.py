@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..problem import QP
+from ..model.problem import QP
 
 _TRIU = (np.array([0, 0, 1]), np.array([0, 1, 1]))
 

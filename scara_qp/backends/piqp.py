@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from ..problem import QP
-from . import register
+from ..model.problem import QP
 from .base import EPS, Backend, Option, Solution, Status, failed
 from .patterns import Window, block_slots, candidate_matrix, same_pattern, triu_blocks, triu_values
+from .registry import register
 
 # Every piqp.Status member (piqp 0.7), by name.
 STATUS = {

@@ -33,10 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from ..problem import QP
-from . import register
+from ..model.problem import QP
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
 from .patterns import Window
+from .registry import register
 
 # Every proxsuite.proxqp.QPSolverOutput member (proxsuite 0.8), by name.
 STATUS = {

@@ -18,10 +18,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ..errors import BackendError
-from ..problem import QP
-from . import register
+from ..core.errors import BackendError
+from ..model.problem import QP
 from .base import EPS, Backend, Option, Solution, Status, failed
+from .registry import Factory, register, register_factory
 
 # eps -> each solver's absolute and relative tolerances (qpbenchmark's translation). A solver
 # missing here (or with none, like quadprog) gets no eps option: qpsolvers' defaults.
@@ -119,6 +119,11 @@ def make_qpsolvers_backend(solver: str) -> type[Backend]:
         "__doc__": f"{solver} through qpsolvers.solve_problem, a fresh solve every step.",
     }
     return type(f"Qpsolvers_{solver}", (QpsolversBackend,), attrs)
+
+
+register_factory(
+    Factory("qpsolvers", make_qpsolvers_backend, "qpsolvers:<solver> (any solver qpsolvers finds)")
+)
 
 
 @register

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem import QP
-from . import register
+from ..model.problem import QP
 from .base import Backend, Solution, Status, failed
 from .patterns import block_slots, same_pattern
+from .registry import register
 
 # quadprog's two failures, by the message of the ValueError it raises.
 STATUS = {

@@ -16,12 +16,12 @@ import importlib.util
 import numpy as np
 import scipy.sparse as sp
 
-from ..kkt import residuals
-from ..problem import QP
+from ..model.problem import QP
 from .base import Solution, Status, failed
 from .clarabel import STATUS as CLARABEL_STATUS
 from .daqp import DAQP_INF
 from .daqp import STATUS as DAQP_STATUS
+from .kkt import residuals
 
 TOL = 1e-8  # largest KKT residual a reference answer may have
 

@@ -15,11 +15,11 @@ import warnings
 
 import numpy as np
 
-from ..errors import BackendError
-from ..kkt import gradient_of_rows
-from ..problem import QP
-from . import register
+from ..core.errors import BackendError
+from ..model.problem import QP
 from .base import EPS, Backend, Option, Solution, Status
+from .kkt import gradient_of_rows
+from .registry import register
 from .rnn_kernel import HAVE_NUMBA, step_bound, substeps_numpy
 
 if HAVE_NUMBA:

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import ScaraQPError
+from ..core.errors import ScaraQPError
 
 MARKER = ".scara-qp-bench"  # in a results folder: bench made it (and holds its lock on it)
 MARKER_TEXT = b"This folder is written by scara-qp bench, which may rewrite any file in it.\n"

@@ -25,14 +25,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .backends import PROFILES, make_backend
+from ..backends import PROFILES, make_backend
+from ..core.errors import ScaraQPError
+from ..model.scenario import load
+from ..simulation.metrics import summarize
+from ..simulation.outputs import atomic_write, save_trace
+from ..simulation.simulate import Trace, simulate
 from .environment import provenance
-from .errors import ScaraQPError
 from .integrity import ResultsError, mark, sign_rows, verify_rows
-from .metrics import summarize
-from .outputs import atomic_write, save_trace
-from .scenario import load
-from .simulate import Trace, simulate
 from .sweep import KEY_FIELDS, Sweep, Task, digest, run_file, run_key
 
 KEY_COLUMNS = ["group", *KEY_FIELDS]
@@ -211,7 +211,7 @@ def _parallel(
     if scheduler:
         from .distributed import run_on_cluster
 
-        yield from run_on_cluster(tasks, keep, made_by, scheduler)
+        yield from run_on_cluster(tasks, execute, keep, made_by, scheduler)
     elif workers > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(execute, t, keep, made_by) for t in tasks]

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .errors import ConfigError
+from ..core.errors import ConfigError
+from ..model.scenario import validate
 from .metrics import per_robot_tracking, summarize
-from .scenario import validate
 from .simulate import FALLBACKS, Trace
 
 PACKAGES = (
@@ -204,7 +204,7 @@ def qp_arrays(trace: Trace, reference: bool = False) -> dict[str, np.ndarray]:
         "convention": np.array(CONVENTION),
     }
     if reference:
-        from .backends.reference import reference_solve
+        from ..backends.reference import reference_solve
 
         sols = [reference_solve(qp) for qp in qps]
         out["x_ref"] = np.stack([s.x for s in sols])

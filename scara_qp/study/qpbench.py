@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import ScaraQPError
+from ..core.errors import ScaraQPError
 
 try:
     from qpbenchmark.parquet_test_set import ParquetTestSet
@@ -30,10 +30,10 @@ except ImportError as e:
         f"scara_qp.qpbench needs the qpbenchmark extra ({e}): pip install 'scara-qp[qpbenchmark]'"
     ) from None
 
-from .backends import make_backend
-from .outputs import atomic_write, parquet_frame, qp_arrays
-from .scenario import load
-from .simulate import simulate
+from ..backends import make_backend
+from ..model.scenario import load
+from ..simulation.outputs import atomic_write, parquet_frame, qp_arrays
+from ..simulation.simulate import simulate
 
 # (scenario, stride): every stride-th step that has rows. paper-encounter: 10 s of 1 ms steps,
 # N = 3; grid-16: 5 s, N = 16 (32 variables).

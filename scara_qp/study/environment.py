@@ -9,8 +9,8 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
-from .jit import source_digest
-from .outputs import versions
+from ..core.jit import source_digest
+from ..simulation.outputs import versions
 
 
 def cpu_model() -> str:
@@ -43,9 +43,9 @@ def git_commit(cwd: Path | None = None) -> dict[str, Any]:
 def provenance() -> dict[str, str]:
     """What made a result row: the package version, HEAD's commit ('none' outside git) and the
     digest of the package's sources (which catches uncommitted changes)."""
-    from . import __version__
+    from ..core.version import __version__
 
-    commit = git_commit(Path(__file__).resolve().parent.parent)["commit"] or "none"
+    commit = git_commit(Path(__file__).resolve().parents[2])["commit"] or "none"
     return {"version": __version__, "commit": commit, "code": source_digest()}
 
 
@@ -60,6 +60,6 @@ def environment(**extra: Any) -> dict[str, Any]:
         "python": platform.python_version(),
         "versions": versions(),
         "blas_env": {k: os.environ[k] for k in sorted(os.environ) if k.startswith("OPENBLAS")},
-        **git_commit(Path(__file__).resolve().parent.parent),
+        **git_commit(Path(__file__).resolve().parents[2]),
         **extra,
     }

@@ -15,8 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from ..core.errors import ConfigError
+from . import families
 from . import schema as s
-from .errors import ConfigError
+from .clearance import guarded_distance
 from .kinematics import Arms
 from .trajectory import KINDS, Trajectories, from_specs
 
@@ -312,9 +314,7 @@ def _check_finite_start(q0: np.ndarray, src: str) -> None:
 
 
 def _check_safe_start(scenario: Scenario, src: str) -> None:
-    from .clearance import guarded_distance  # clearance imports Scenario: import here
-
-    dist, i, j = guarded_distance(scenario, scenario.q0)
+    dist, i, j = guarded_distance(scenario.arms, scenario.q0, scenario.model, scenario.link_radius)
     if dist < scenario.d0:
         raise ConfigError(
             src,
@@ -327,14 +327,10 @@ def _check_safe_start(scenario: Scenario, src: str) -> None:
 
 # ---- loading ---------------------------------------------------------------------------------
 
-GENERATED = re.compile(r"^(line|grid)-(\d+)$")
-RANDOM = re.compile(r"^random-(\d+)(?::seed=(\d+))?$")
-FAMILIES = "line-N, grid-N (N = 2..128), random-N[:seed=S] (N = 2..32, S >= 0; seed 0 if omitted)"
-
 
 def preset_names() -> list[str]:
-    """Names of the presets shipped in scara_qp/presets (generated families excluded)."""
-    files = resources.files("scara_qp") / "presets"
+    """Names of the presets shipped in scara_qp/model/presets (generated families excluded)."""
+    files = resources.files("scara_qp.model") / "presets"
     return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
 
 
@@ -343,30 +339,25 @@ def read(spec: str) -> tuple[dict[str, Any], str]:
     (line-N, grid-N, random-N[:seed=S])."""
     if not spec.strip():
         raise ConfigError(
-            repr(spec), "", f"empty scenario name; give a TOML file, a preset or {FAMILIES}"
+            repr(spec),
+            "",
+            f"empty scenario name; give a TOML file, a preset or {families.describe()}",
         )
     path = Path(spec)
     if spec.endswith(".toml") or path.exists():
         return _parse(read_text(path, "scenario"), spec), spec
     if spec in preset_names():
-        text = (resources.files("scara_qp") / "presets" / f"{spec}.toml").read_text()
+        text = (resources.files("scara_qp.model") / "presets" / f"{spec}.toml").read_text()
         return _parse(text, f"preset {spec}"), f"preset {spec}"
-    m = GENERATED.match(spec)
-    if m:
-        from .generate import generated
-
-        return generated(m.group(1), int(m.group(2)), spec), spec
-    m = RANDOM.match(spec)
-    if m:
-        from .generate import random_scenario
-
-        return random_scenario(int(m.group(1)), int(m.group(2) or 0), spec), spec
+    raw = families.resolve(spec)
+    if raw is not None:
+        return raw, spec
     raise ConfigError(
         spec,
         "",
         "not a scenario file, a preset or a generated family; presets: "
         + ", ".join(preset_names())
-        + f"; generated: {FAMILIES}",
+        + f"; generated: {families.describe()}",
     )
 
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .jit import njit
-from .problem import QP
+from ..core.jit import njit
+from ..model.problem import QP
 
 
 @dataclass(frozen=True)

@@ -18,11 +18,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from . import schema as s
-from .backends import PROFILES, available, make_backend
-from .errors import ConfigError, ScaraQPError
-from .generate import RANDOM_N
-from .scenario import MODELS, Scenario, load, parse_override, read_text
+from ..backends import PROFILES, available, make_backend
+from ..core.errors import ConfigError, ScaraQPError
+from ..model import schema as s
+from ..model.generate import RANDOM_N
+from ..model.scenario import MODELS, Scenario, load, parse_override, read_text
 
 KEY_FIELDS = (
     "scenario",
@@ -225,7 +225,7 @@ class Sweep:
 
 
 def default_path() -> str:
-    return str(resources.files("scara_qp") / "sweeps" / "default.toml")
+    return str(resources.files("scara_qp.study") / "sweeps" / "default.toml")
 
 
 def _value(v: Any) -> str:

@@ -25,8 +25,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator
 
-from .kinematics import Arms
-from .simulate import Trace
+from ..model.kinematics import Arms
+from ..simulation.simulate import Trace
 
 DPI = 200  # [dots/in] of raster formats
 FORMATS = ("png", "pdf", "svg")
@@ -77,7 +77,7 @@ def _departures(name: str, options: dict[str, str]) -> np.ndarray:
     hue for rnn): numbers in decades from the default (from 1 where it is None or 0), booleans
     and other values one step (a hashed direction for strings). All zero at the defaults. An eps
     left to the solver's default counts from EPS_REFERENCE."""
-    from .backends import REGISTRY
+    from ..backends import REGISTRY
 
     known = REGISTRY[name].options if name in REGISTRY else {}
     out = np.zeros(3)

@@ -19,7 +19,7 @@ except ImportError:  # correct but slow: the kernels then run interpreted
 def source_digest() -> str:
     """16 hex digits of a SHA-1 over every .py file of the package (names and contents): what
     code made a number, also where the tree has uncommitted changes."""
-    root = Path(__file__).parent
+    root = Path(__file__).parents[1]  # the package
     digest = hashlib.sha1()
     for path in sorted(root.rglob("*.py")):
         digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
@@ -34,7 +34,7 @@ def _cache_dir() -> str | None:
     old callee after that module changed. One folder per digest of every source file rules that
     out. Inside NUMBA_CACHE_DIR if set, else the package's __pycache__ (numba's own default
     place); None (numba's default) where that is not writable."""
-    root = Path(__file__).parent
+    root = Path(__file__).parents[1]
     base = Path(os.environ.get("NUMBA_CACHE_DIR") or root / "__pycache__" / "numba")
     folder = base / source_digest()
     try:

@@ -15,9 +15,9 @@ from matplotlib.collections import EllipseCollection
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 
-from .errors import ConfigError
+from ..core.errors import ConfigError
+from ..model.scenario import Scenario, validate
 from .plots import Robots, color, references
-from .scenario import Scenario, validate
 
 TRACE_FIELDS = ("step", "t", "robot", "q1", "q2", "x", "y", "x_ref", "y_ref")
 DPI = 90  # [dots/in] GIF frames are smaller than the PNG figures

@@ -14,8 +14,8 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
+from ..core.jit import njit
 from .clearance import CAPSULE_ROWS, LINK, POINT_PAIRS, circles, disc_gap, pairs_within
-from .jit import njit
 from .kinematics import Pose, _forward
 from .scenario import MODELS, Scenario
 from .trajectory import _evaluate

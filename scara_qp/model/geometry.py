@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .jit import njit
+from ..core.jit import njit
 
 # A segment whose squared length is at most this fraction of the pair's squared scale is a point.
 _DEGENERATE_TOL = 1e-24

@@ -6,7 +6,7 @@ import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from .errors import ConfigError
+from ..core.errors import ConfigError
 
 REQUIRED = object()
 Check = Callable[[Any, str, str], Any]

@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from ..backends import make_backend
+from ..simulation.metrics import SAFETY_TOL
 from . import stats
-from .backends import make_backend
-from .metrics import SAFETY_TOL
 from .plots import backend_color
 
 PAGE, COLUMN = 7.2, 3.5  # [in] figure widths of a two-column page and of one column

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..core.jit import njit
 from .geometry import closest_params
-from .jit import njit
 from .kinematics import Arms, Pose
-
-if TYPE_CHECKING:
-    from .scenario import Scenario
 
 # The 9 critical-point pairs (a of robot i, b of robot j) and the 4 link pairs of a robot pair.
 POINT_PAIRS = np.array([(a, b) for a in range(3) for b in range(3)])
@@ -154,15 +149,17 @@ def min_distances(
     return dp, dl - 2.0 * link_radius
 
 
-def guarded_distance(scenario: Scenario, q: np.ndarray) -> tuple[float, int, int]:
-    """The distance the scenario's model guards (link clearance for capsules, else point distance)
-    at joint angles q (N, 2), and the robot pair holding it."""
-    pairs = metric_pairs(scenario.arms)
+def guarded_distance(
+    arms: Arms, q: np.ndarray, model: str, link_radius: float
+) -> tuple[float, int, int]:
+    """The distance a constraint model guards (link clearance minus 2 link_radius for capsules,
+    else point distance) [m] at joint angles q (N, 2) [rad], and the robot pair holding it."""
+    pairs = metric_pairs(arms)
     if not len(pairs):
         return np.inf, -1, -1
-    points, links = pair_distances(scenario.arms.forward(q), pairs)
-    if scenario.model == "capsules":
-        per_pair = links.min(axis=1) - 2.0 * scenario.link_radius
+    points, links = pair_distances(arms.forward(q), pairs)
+    if model == "capsules":
+        per_pair = links.min(axis=1) - 2.0 * link_radius
     else:
         per_pair = points[:, 1:].min(axis=1)  # base-base is not guarded
     k = int(np.argmin(per_pair))

@@ -20,11 +20,17 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from ..core.errors import ConfigError
+from .clearance import metric_pairs, min_distances, pair_distances
+from .families import Family, register_family
+from .kinematics import Arms
+from .scenario import validate
+from .trajectory import from_specs
 
 SPACING, RADIUS, LINKS, PERIOD = 0.45, 0.22, [0.3, 0.25], 5.0
 N_MIN, N_MAX = 2, 128
@@ -144,10 +150,6 @@ def _robot(rng: np.random.Generator, base: np.ndarray, toward: float) -> dict[st
 def _fits(robots: list[dict[str, Any]], d0: float) -> bool:
     """Whether the last robot's desired path stays reach_margin inside its annulus over the run
     and its start keeps link clearance >= d0 + start_margin from every earlier robot."""
-    from .clearance import pair_distances
-    from .kinematics import Arms
-    from .trajectory import from_specs
-
     arms = Arms(np.array([r["base"] for r in robots]), np.array([r["links"] for r in robots]))
     traj = from_specs([r["trajectory"] for r in robots[-1:]])
     path = traj(np.linspace(0.0, RANDOM_DURATION, 2001))[0][:, 0]
@@ -197,8 +199,6 @@ def desired_encounter(sc) -> tuple[float, float, int, int]:
     """(closest desired critical-point distance [m], its time [s], robot i, robot j) over the
     scenario's desired motion: r_d(t) on 401 times of [0, duration], joints by IK on each robot's
     elbow branch, base-base pairs left out (they never move)."""
-    from .kinematics import Arms
-
     times = np.linspace(0.0, sc.duration, 401)
     targets = sc.trajectories(times)[0]  # (T, N, 2)
     T, N = targets.shape[:2]
@@ -217,9 +217,6 @@ def desired_encounter(sc) -> tuple[float, float, int, int]:
 def _acceptable(raw: dict[str, Any], src: str):
     """(the validated scenario, its desired encounter) if raw meets every guarantee of
     random-N, else None."""
-    from .clearance import metric_pairs, min_distances
-    from .scenario import validate
-
     try:
         sc = validate(copy.deepcopy(raw), src)
     except ConfigError:
@@ -286,3 +283,29 @@ def random_markdown() -> str:
     ]  # fmt: skip
     lines = ["| what | drawn as |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
     return "\n".join(lines)
+
+
+register_family(
+    Family(
+        "line",
+        re.compile(r"line-(\d+)"),
+        lambda m, src: generated("line", int(m.group(1)), src),
+        f"line-N (N = {N_MIN}..{N_MAX})",
+    )
+)
+register_family(
+    Family(
+        "grid",
+        re.compile(r"grid-(\d+)"),
+        lambda m, src: generated("grid", int(m.group(1)), src),
+        f"grid-N (N = {N_MIN}..{N_MAX})",
+    )
+)
+register_family(
+    Family(
+        "random",
+        re.compile(r"random-(\d+)(?::seed=(\d+))?"),
+        lambda m, src: random_scenario(int(m.group(1)), int(m.group(2) or 0), src),
+        f"random-N[:seed=S] (N = {RANDOM_N[0]}..{RANDOM_N[1]}, S >= 0; seed 0 if omitted)",
+    )
+)

@@ -8,14 +8,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import Backend, Status, timed_solve
-from .backends.reference import reference_solve
-from .clearance import _min_distances, metric_pairs, pair_gaps
-from .fallback import relaxed_solve
-from .jit import njit
-from .kkt import residuals, violation_and_active
-from .problem import QP, Builder
-from .scenario import Scenario
+from ..backends import Backend, Status, timed_solve
+from ..backends.fallback import relaxed_solve
+from ..backends.kkt import residuals, violation_and_active
+from ..backends.reference import reference_solve
+from ..core.jit import njit
+from ..model.clearance import _min_distances, metric_pairs, pair_gaps
+from ..model.problem import QP, Builder
+from ..model.scenario import Scenario
 
 USABLE = (Status.SOLVED, Status.INACCURATE, Status.TRACKING)
 FALLBACKS = ("none", "relaxed", "stop")

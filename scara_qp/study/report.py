@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..simulation.metrics import SAFETY_TOL
 from .harness import CHECK_TOL, SHIFT_US, shifted_geomean
-from .metrics import SAFETY_TOL
 
 # Accuracy metrics come from the accuracy run (repeat 0), timings from the timing repeats.
 ACCURACY = {

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..simulation.metrics import SAFETY_TOL
 from . import stats
-from .metrics import SAFETY_TOL
 from .report import Table
 
 POINT = ["population", "variant", "model", "backend", "profile"]

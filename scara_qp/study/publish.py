@@ -9,11 +9,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..simulation.metrics import WARMUP_STEPS
+from ..simulation.outputs import atomic_write, load_trace
+from ..simulation.simulate import Trace
 from . import plots, population, population_plots
-from .metrics import WARMUP_STEPS
-from .outputs import atomic_write, load_trace
 from .report import comparison, latex_document, ranking
-from .simulate import Trace
 from .sweep import Sweep, run_file, run_key
 
 README_HEAD = """# Results

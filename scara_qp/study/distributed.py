@@ -1,27 +1,30 @@
 """Accuracy runs of a sweep on a Dask distributed cluster (`scara-qp bench --scheduler ADDRESS`).
 
-Only accuracy runs go there: timing runs stay local and serial. Each task is the same pure
-function as on the local pool (harness.execute), so the rows are identical to a local run.
+Only accuracy runs go there: timing runs stay local and serial. Each task runs the pure
+function the harness hands over (harness.execute, as on the local pool), so the rows are
+identical to a local run.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
 
-from .errors import ScaraQPError
+from ..core.errors import ScaraQPError
 from .sweep import Task
 
 
 def run_on_cluster(
-    tasks: list[Task], keep: str | None, made_by: dict[str, str], address: str
+    tasks: list[Task],
+    execute: Callable[..., dict[str, Any]],
+    keep: str | None,
+    made_by: dict[str, str],
+    address: str,
 ) -> Iterator[dict[str, Any]]:
     """Rows of the tasks as the cluster at `address` finishes them, stamped with made_by (the
-    sweep's provenance). Traces (keep) are written by the workers, so keep must be a path the
-    workers share with this machine."""
+    sweep's provenance), each made by execute(task, keep_dir=keep, made_by=made_by).
+    Traces (keep) are written by the workers, so keep must be a path they share with this one."""
     from dask.distributed import Client, as_completed
-
-    from .harness import execute
 
     try:
         client = Client(address, timeout="3s")

@@ -13,7 +13,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from .problem import QP
+from ..model.problem import QP
 
 W2, W1 = 1e6, 1e3
 

@@ -1,7 +1,7 @@
 """The model layer: kinematics of N planar 2-link SCARAs, trajectories, scenarios (TOML, presets,
 generated families) and the one builder that emits each step's QP. Imports only core."""
 
-from . import generate  # noqa: F401  (registers line-N, grid-N and random-N in families)
+from . import cluster, generate  # noqa: F401  (register line-N, grid-N, random-N, cluster-N)
 from .families import FAMILIES, Family, register_family
 from .kinematics import Arms, Pose
 from .problem import QP, Builder, build_qp

@@ -164,3 +164,36 @@ def guarded_distance(
         per_pair = points[:, 1:].min(axis=1)  # base-base is not guarded
     k = int(np.argmin(per_pair))
     return float(per_pair[k]), int(pairs[k, 0]), int(pairs[k, 1])
+
+
+def links_crossed(arms: Arms, q: np.ndarray) -> np.ndarray:
+    """(S,) bool: at joint angles q (S, N, 2) [rad], whether some link of one robot intersects
+    (crosses or touches: true segment distance 0) a link of another. Only robot pairs whose
+    workspace discs overlap can; per step and link pair, the sign test of 2-D orientations
+    (collinear segments cross where their extents overlap)."""
+    pairs = pairs_within(arms, 0.0)
+    S = q.shape[0]
+    if not len(pairs):
+        return np.zeros(S, dtype=bool)
+    q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
+    l1, l2 = arms.links[:, 0], arms.links[:, 1]
+    elbow = arms.bases + l1[:, None] * np.stack([np.cos(q1), np.sin(q1)], axis=-1)
+    tip = elbow + l2[:, None] * np.stack([np.cos(q12), np.sin(q12)], axis=-1)
+    ends = np.stack([np.broadcast_to(arms.bases, elbow.shape), elbow, tip], axis=2)  # (S,N,3,2)
+    i, j = pairs[:, 0], pairs[:, 1]
+    a, b = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
+    p, p2 = ends[:, i][:, :, a], ends[:, i][:, :, a + 1]  # (S, P, 4, 2)
+    r, r2 = ends[:, j][:, :, b], ends[:, j][:, :, b + 1]
+    o1, o2 = _orient(p, p2, r), _orient(p, p2, r2)
+    o3, o4 = _orient(r, r2, p), _orient(r, r2, p2)
+    straddle = (o1 * o2 <= 0) & (o3 * o4 <= 0)
+    collinear = (o1 == 0) & (o2 == 0)
+    overlap = (np.minimum(p, p2) <= np.maximum(r, r2)) & (np.minimum(r, r2) <= np.maximum(p, p2))
+    overlap = overlap.all(axis=-1)
+    return (straddle & (~collinear | overlap)).any(axis=(1, 2))
+
+
+def _orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The sign of the turn a -> b -> c (cross product of b - a and c - a), elementwise."""
+    u, v = b - a, c - a
+    return np.sign(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])

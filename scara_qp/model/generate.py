@@ -195,10 +195,11 @@ def _draw(rng: np.random.Generator, n: int) -> dict[str, Any] | None:
     }
 
 
-def desired_encounter(sc) -> tuple[float, float, int, int]:
-    """(closest desired critical-point distance [m], its time [s], robot i, robot j) over the
-    scenario's desired motion: r_d(t) on 401 times of [0, duration], joints by IK on each robot's
-    elbow branch, base-base pairs left out (they never move)."""
+def desired_distances(sc) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per robot pair (i < j, triu order): the closest desired critical-point distance [m],
+    its time [s], and the pairs (P, 2), over the scenario's desired motion: r_d(t) on 401
+    times of [0, duration], joints by IK on each robot's elbow branch, base-base pairs left
+    out (they never move)."""
     times = np.linspace(0.0, sc.duration, 401)
     targets = sc.trajectories(times)[0]  # (T, N, 2)
     T, N = targets.shape[:2]
@@ -210,8 +211,16 @@ def desired_encounter(sc) -> tuple[float, float, int, int]:
     d = np.linalg.norm(P[:, i, :, None] - P[:, j, None, :], axis=-1)  # (T, pairs, 3, 3)
     d[:, :, 0, 0] = np.inf
     d = d.reshape(T, len(i), 9).min(axis=2)
-    t, k = np.unravel_index(int(np.argmin(d)), d.shape)
-    return float(d[t, k]), float(times[t]), int(i[k]), int(j[k])
+    when = np.argmin(d, axis=0)
+    return d.min(axis=0), times[when], np.stack([i, j], axis=1)
+
+
+def desired_encounter(sc) -> tuple[float, float, int, int]:
+    """(closest desired critical-point distance [m], its time [s], robot i, robot j) over the
+    scenario's desired motion (see desired_distances)."""
+    d, t, pairs = desired_distances(sc)
+    k = int(np.argmin(d))
+    return float(d[k]), float(t[k]), int(pairs[k, 0]), int(pairs[k, 1])
 
 
 def _acceptable(raw: dict[str, Any], src: str):

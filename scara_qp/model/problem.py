@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from ..core.jit import njit
 from .clearance import CAPSULE_ROWS, LINK, POINT_PAIRS, circles, disc_gap, pairs_within
 from .kinematics import Pose, _forward
-from .scenario import MODELS, Scenario
+from .scenario import MODELS, ROWS, Scenario
 from .trajectory import _evaluate
 
 
@@ -178,10 +178,11 @@ class Builder:
         self.n_candidates = R = self.candidates.shape[0]
         self._N = n
         sc = scenario
-        # kernel model code (points 0, closest 1, capsules 2), C0, eps, D, k1, cull: one array
-        # (each argument of a compiled call costs dispatch time)
+        # kernel model code (points 0, closest 1, capsules 2), C0, eps, D, k1, cull, row scaling
+        # code (ROWS order): one array (each argument of a compiled call costs dispatch time)
         code = MODELS.index(self.model)
         consts = (code, sc.feedback_gain, sc.regularization, self.clearance, sc.gain, sc.cull)
+        consts += (ROWS.index(sc.rows),)
         self._params = np.array(consts, dtype=float)
         self._rows_f, self._rows_i = np.empty((R, 5)), np.empty((R, 9), dtype=np.int64)
         self._kernel = _assemble  # the compiled call of assemble (bench's baselines swap it)
@@ -258,7 +259,7 @@ def _assemble(params, table, pairs, reach, feat, q, t, rows_f, rows_i):
 def _setup(params, table, reach, q, t, rows_f, rows_i):
     """Kinematics, r_d(t), the objective and the link discs; the limits and row outputs the
     row kernels take (see _emit)."""
-    C0, eps, D, k1, cull = params[1], params[2], params[3], params[4], params[5]
+    C0, eps, D, k1, cull, scaling = params[1], params[2], params[3], params[4], params[5], params[6]
     n = table.shape[0]
     P, J = np.empty((n, 3, 2)), np.zeros((n, 3, 2, 2))
     _forward(table[:, 0:2], table[:, 2:4], q, P, J)
@@ -281,7 +282,7 @@ def _setup(params, table, reach, q, t, rows_f, rows_i):
     meta = rows_i[:, 4:].T  # robot_i, robot_j, feature_i, feature_j, row_id
     centre, radius = np.empty((n, 2)), np.empty(n)
     circles(P, centre, radius)
-    limits = (D, k1, table[:, 12:14], cull, reach, centre, radius, table[:, 14:16])
+    limits = (D, k1, table[:, 12:14], cull, reach, centre, radius, table[:, 14:16], scaling, H)
     return P, J, H, f, limits, (vals, cols, h, meta)
 
 
@@ -342,7 +343,8 @@ def _emit(d0, d1, J, i, ui, vi, s, j, uj, vj, t, fa, fb, rid, far, limits, out, 
     a row whose box-maximal left side is <= h never binds; one with |d| >= far (the pair's
     reach) is culled before its coefficients are computed, as it would fail that test too.
     d = a - b [m], a the point at s between critical points ui and vi of robot i, b the one at t
-    between uj and vj of robot j (see _dJ). limits = (D, k1, qmax, cull, ...); out = (vals,
+    between uj and vj of robot j (see _dJ); the row is then scaled by _row_scale (culling
+    tests are scale-free). limits = (D, k1, qmax, cull, ..., scaling, H blocks); out = (vals,
     cols, h, meta). Returns the next free row."""
     D, k1, qmax, cull = limits[0], limits[1], limits[2], limits[3]
     if cull and d0 * d0 + d1 * d1 >= far * far:
@@ -355,10 +357,39 @@ def _emit(d0, d1, J, i, ui, vi, s, j, uj, vj, t, fa, fb, rid, far, limits, out, 
     top += abs(aj1) * qmax[j, 1]
     if cull and hr >= top:
         return m
-    vals[m, 0], vals[m, 1], vals[m, 2], vals[m, 3], h[m] = ai0, ai1, aj0, aj1, hr
+    w = _row_scale(limits[8], limits[9], i, j, ai0, ai1, aj0, aj1)
+    vals[m, 0], vals[m, 1], vals[m, 2], vals[m, 3] = w * ai0, w * ai1, w * aj0, w * aj1
+    h[m] = w * hr
     cols[m, 0], cols[m, 1], cols[m, 2], cols[m, 3] = 2 * i, 2 * i + 1, 2 * j, 2 * j + 1
     meta[0, m], meta[1, m], meta[2, m], meta[3, m], meta[4, m] = i, j, fa, fb, rid
     return m + 1
+
+
+@njit
+def _row_scale(scaling, H, i, j, ai0, ai1, aj0, aj1):
+    """The positive factor a row (a_i, a_j, h) is multiplied by (same feasible set, same
+    minimiser; only the multipliers' scale changes): 1 for the paper's rows (scaling 0), 1 / |g|
+    for unit rows (1), 1 / sqrt(g H^-1 g^T) for sigma rows (2), g = (a_i, a_j) the row's
+    gradient. A row whose gradient vanishes (|d| = 0 or d orthogonal to both Jacobians) stays
+    as it is."""
+    if scaling == 0:
+        return 1.0
+    if scaling == 1:
+        size = ai0 * ai0 + ai1 * ai1 + aj0 * aj0 + aj1 * aj1
+    else:
+        size = _inverse_form(H, i, ai0, ai1) + _inverse_form(H, j, aj0, aj1)
+    return 1.0 / np.sqrt(size) if size > 0.0 else 1.0
+
+
+@njit
+def _inverse_form(H, i, a0, a1):
+    """a H_i^-1 a^T for robot i's 2 x 2 block H_i (positive definite: regularization > 0, or
+    J^T J of a non-singular arm; a singular block gives 0, leaving the row unscaled)."""
+    p, q, r = H[i, 0, 0], H[i, 0, 1], H[i, 1, 1]
+    det = p * r - q * q
+    if det <= 0.0:
+        return 0.0
+    return (r * a0 * a0 - 2.0 * q * a0 * a1 + p * a1 * a1) / det
 
 
 @njit

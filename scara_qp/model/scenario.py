@@ -23,6 +23,9 @@ from .kinematics import Arms
 from .trajectory import KINDS, Trajectories, from_specs
 
 MODELS = ("points", "closest", "capsules")
+# Row scalings of the barrier rows (model/problem.py _row_scale): the paper's (|d|^2 - D^2) / 2
+# rows as they are, each row divided by its gradient's norm, or by sqrt(g H^-1 g^T).
+ROWS = ("paper", "unit", "sigma")
 BOUND = 1e3  # [m] and [rad]: every coordinate, length and angle lies within +-BOUND
 RATE_BOUND = 1e6  # gains [1/s], qdot_max [rad/s], regularization: larger ones overflow
 MEMORY_ENV = "SCARA_QP_MAX_TRACE_GB"  # the memory guard's limit [GB], default MEMORY_DEFAULT_GB
@@ -44,6 +47,7 @@ SAFETY = {
     "link_radius": (s.number(nonneg=True, bound=BOUND), 0.0),
     "allow_unsafe_start": (s.boolean, False),
     "cull": (s.boolean, True),
+    "rows": (s.choice(*ROWS), "paper"),
 }
 CONTROL = {
     "feedback_gain": (s.number(nonneg=True, bound=RATE_BOUND), 5.0),
@@ -99,6 +103,7 @@ class Scenario:
     gain: float
     link_radius: float
     cull: bool
+    rows: str
     feedback_gain: float
     regularization: float
     qdot_max: np.ndarray
@@ -244,6 +249,7 @@ def validate(raw: dict[str, Any], src: str) -> Scenario:
         gain=safety["gain"],
         link_radius=safety["link_radius"],
         cull=safety["cull"],
+        rows=safety["rows"],
         feedback_gain=control["feedback_gain"],
         regularization=control["regularization"],
         qdot_max=_joint_limits(control["qdot_max"], n, src),

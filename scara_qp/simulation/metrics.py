@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
+from ..model.clearance import links_crossed
+from ..model.problem import Builder
 from .simulate import FALLBACKS, Trace
 
 WARMUP_STEPS = 10  # timing statistics skip the first steps (JIT, caches, workspace setup)
 SAFETY_TOL = 1e-4  # [m] a run is safe when its guarded distance never goes below d0 - this
+SLACK_FLOOR = 1e-9  # row violations below this (exact solvers' rounding) are no barrier slack
 
 
 def _stats(prefix: str, values: np.ndarray) -> dict[str, float]:
@@ -34,12 +39,32 @@ def tracking(trace: Trace) -> dict[str, float]:
     }
 
 
+def crossings(trace: Trace) -> np.ndarray:
+    """(S,) bool: the steps at whose start links of two robots intersect (clearance.links_crossed:
+    true segment distance 0). A crossed pair's link clearance is 0 and its depth d0 - 0 = d0 is
+    a cap, not a depth; capsule rows cannot see such a pair (the closest point of a link lies
+    on the other), so crossings are counted apart."""
+    return links_crossed(trace.scenario.arms, trace.q)
+
+
+def _longest(flags: np.ndarray) -> int:
+    """The length of the longest stretch of consecutive true flags."""
+    edges = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return int((ends - starts).max(initial=0))
+
+
 def safety(trace: Trace) -> dict[str, float]:
     """Point distance and link clearance [m]; steps below d0, their fraction and the worst depth;
     the same for the distance the run's model guards (link clearance for capsules, else point
-    distance): `guarded_*`."""
+    distance): `guarded_*`; steps with links crossed (`crossed_steps`) and the longest such
+    stretch [s] (`crossed_longest_s`)."""
     d0, S = trace.scenario.d0, trace.n_steps
-    out: dict[str, float] = {}
+    crossed = crossings(trace)
+    out: dict[str, float] = {
+        "crossed_steps": int(crossed.sum()),
+        "crossed_longest_s": _longest(crossed) * trace.scenario.dt,
+    }
     link = trace.min_link_clearance
     guarded = link if trace.scenario.model == "capsules" else trace.min_point_distance
     for key, series in (("point", trace.min_point_distance), ("link", link), ("guarded", guarded)):
@@ -52,10 +77,35 @@ def safety(trace: Trace) -> dict[str, float]:
     return out
 
 
+def barrier_slack(trace: Trace) -> np.ndarray:
+    """(S,) [m] the applied command's barrier violation in length units. A row violated by v
+    (paper scaling: v = g x - k1 h [m^2/s], g x = -dh/dt) gives dh/dt = -k1 (h + v / k1): the
+    command keeps the barrier of the smaller clearance D' with D'^2 = D^2 - 2 v / k1, so it
+    gives up D - D' = D - sqrt(D^2 - 2 v / k1) (about v / (k1 D); all of D where 2 v / k1 >
+    D^2) whatever the row's scaling. Rows are rebuilt with paper scaling at the steps whose
+    recorded violation (in the QP's own row units) passes SLACK_FLOOR; the others count 0."""
+    sc = trace.scenario
+    out = np.zeros(trace.n_steps)
+    steps = np.flatnonzero(trace.max_violation > SLACK_FLOOR)
+    if not steps.size:
+        return out
+    builder = Builder(replace(sc, rows="paper"))
+    D, k1 = builder.clearance, sc.gain
+    for k in steps:
+        qp = builder.build(trace.q[k], trace.t[k])
+        v = max(float((qp.G @ trace.dq[k] - qp.h).max(initial=0.0)), 0.0)
+        out[k] = D - np.sqrt(max(D * D - 2.0 * v / k1, 0.0))
+    return out
+
+
 def solution_quality(trace: Trace) -> dict[str, float]:
-    """Constraint violation of the applied command, KKT residuals and optimality error (max and
-    median over steps, nan where the backend reports no duals or the reference was off)."""
-    out = {"max_constraint_violation": float(trace.max_violation.max())}
+    """Constraint violation of the applied command (in row units, and as barrier slack [m],
+    see barrier_slack), KKT residuals and optimality error (max and median over steps, nan
+    where the backend reports no duals or the reference was off)."""
+    out = {
+        "max_constraint_violation": float(trace.max_violation.max()),
+        "barrier_slack_max": float(barrier_slack(trace).max(initial=0.0)),
+    }
     for key in ("primal", "dual", "gap", "opt_error"):
         v = getattr(trace, key)
         finite = v[np.isfinite(v)]
@@ -83,6 +133,8 @@ def outcomes(trace: Trace) -> dict[str, float]:
     for k, name in enumerate(FALLBACKS[1:], start=1):
         out[f"fallback_{name}"] = int((trace.fallback == k).sum())
     out["iterations_median"] = float(np.median(trace.iterations))
+    out["iterations_p95"] = float(np.percentile(trace.iterations, 95))
+    out["iterations_mean"] = float(np.mean(trace.iterations))
     out["active_steps"] = int((trace.active > 0).sum())
     out["max_multiplier"] = float(np.nanmax(trace.max_multiplier, initial=0.0))
     return out

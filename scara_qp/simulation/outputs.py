@@ -17,7 +17,7 @@ import pandas as pd
 
 from ..core.errors import ConfigError
 from ..model.scenario import validate
-from .metrics import per_robot_tracking, summarize
+from .metrics import crossings, per_robot_tracking, summarize
 from .simulate import FALLBACKS, Trace
 
 PACKAGES = (
@@ -36,7 +36,8 @@ PACKAGES = (
 TRACE_COLUMNS = "step,t,robot,q1,q2,dq1,dq2,x,y,x_ref,y_ref"
 STEP_COLUMNS = (
     "step,t,build_us,solve_us,step_us,status,iterations,min_point_distance,"
-    "min_link_clearance,max_constraint_violation,active_constraints,max_multiplier,fallback"
+    "min_link_clearance,max_constraint_violation,active_constraints,max_multiplier,fallback,"
+    "links_crossed"
 )
 
 
@@ -100,7 +101,8 @@ def trace_csv(trace: Trace) -> str:
 
 
 def steps_csv(trace: Trace) -> str:
-    """One row per step: timings [us], status, distances [m], violation, activity, fallback."""
+    """One row per step: timings [us], status, distances [m], violation, activity, fallback,
+    whether links of two robots intersect (1) or not (0)."""
     cols = [
         np.arange(trace.n_steps),
         trace.t,
@@ -115,9 +117,12 @@ def steps_csv(trace: Trace) -> str:
         trace.active,
         trace.max_multiplier,
         np.array(FALLBACKS, dtype=object)[trace.fallback],
+        crossings(trace).astype(int),
     ]
     fmt = (
-        ["%d", "%.17g", "%.3f", "%.3f", "%.3f", "%s", "%d"] + ["%.17g"] * 3 + ["%d", "%.17g", "%s"]
+        ["%d", "%.17g", "%.3f", "%.3f", "%.3f", "%s", "%d"]
+        + ["%.17g"] * 3
+        + ["%d", "%.17g", "%s", "%d"]
     )
     return _csv(STEP_COLUMNS, cols, fmt)
 

@@ -1,6 +1,7 @@
 """Figures of a population study (the statistics of scara_qp.population): the RNN safety
-frontier over k0 and rho, the closest approach relative to d0 per backend, tracking error
-against step time (Pareto front), and Dolan-More performance profiles of solve time.
+frontier over k0 and rho, its frontier over k0 rho per model and row scaling with its cost,
+the closest approach relative to d0 per backend, tracking error against step time (Pareto
+front), and Dolan-More performance profiles of solve time.
 
 Each function draws on a new matplotlib Figure (or the given one) and returns it; saving is
 the caller's. Distances in [mm] relative to d0, times in [us].
@@ -12,18 +13,12 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ..backends import make_backend
 from ..simulation.metrics import SAFETY_TOL
 from . import stats
 from .plots import backend_color
+from .population import rnn_options, row_scaling
 
 PAGE, COLUMN = 7.2, 3.5  # [in] figure widths of a two-column page and of one column
-
-
-def rnn_options(spec: str) -> tuple[float, float]:
-    """(k0, rho) of an rnn spec."""
-    settings = make_backend(spec).settings
-    return float(settings["k0"]), float(settings["rho"])
 
 
 def safety_frontier(
@@ -55,6 +50,51 @@ def safety_frontier(
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
     fig.legend(loc="outside right upper", fontsize=7)
+    return fig
+
+
+def conditioning_frontier(stat: pd.DataFrame, fig: Figure | None = None) -> Figure:
+    """The tracking-mode network over one population, a curve per (model, row scaling): (a)
+    safe rate against k0 rho with its 95% Clopper-Pearson band, rho = 1 solid, other rho
+    as open markers at their k0 rho (where those sit on the rho = 1 curve, safety is a
+    function of k0 rho alone); (b) the cost, substeps per control step (median over runs of
+    each run's median, bars up to the median of each run's p95); (c) safe rate against the
+    median substeps (safety per unit of work)."""
+    fig = fig or Figure(figsize=(PAGE, 2.8), layout="constrained")
+    rate, cost, work = fig.subplots(1, 3)
+    rnn = stat[stat["backend"].str.match(r"^rnn(:|$)")].copy()
+    rnn[["k0", "rho"]] = [rnn_options(b) for b in rnn["backend"]]
+    rnn["k0rho"] = rnn["k0"] * rnn["rho"]
+    rnn["rows"] = [row_scaling(v) for v in rnn["variant"]]
+    for k, ((model, rows), part) in enumerate(rnn.groupby(["model", "rows"], sort=True)):
+        c = f"C{k % 10}"  # one colour per (model, scaling) curve (not a backend's)
+        for rho, series in part.groupby("rho"):
+            series = series.sort_values("k0rho")
+            one = rho == 1.0
+            style = {"ls": "-", "marker": "o"} if one else {"ls": ":", "marker": "s", "mfc": "none"}
+            label = f"{model}, {rows} rows" + ("" if one else f", rho = {rho:g}")
+            x = series["k0rho"]
+            rate.plot(x, 100 * series["safe"], color=c, label=label, **style)
+            if one:
+                rate.fill_between(x, 100 * series["safe_low"], 100 * series["safe_high"],
+                                  color=c, alpha=0.15, lw=0)  # fmt: skip
+            err = [np.zeros(len(series)), series["substeps_p95"] - series["substeps"]]
+            cost.errorbar(x, series["substeps"], yerr=err, color=c, capsize=2, **style)
+            work.plot(series["substeps"], 100 * series["safe"], color=c, **style)
+    for ax in (rate, cost):
+        ax.set_xscale("log")
+        ax.set_xlabel("k0 rho [1/s]")
+    rate.set_ylabel(f"safe runs [%] (d0 - {1e3 * SAFETY_TOL:g} mm held)")
+    cost.set_ylabel("substeps per control step")
+    cost.set_yscale("log")
+    work.set_xscale("log")
+    work.set_xlabel("substeps per control step (median)")
+    work.set_ylabel("safe runs [%]")
+    for ax in (rate, work):
+        ax.set_ylim(-3, 103)
+    for ax in (rate, cost, work):
+        ax.grid(alpha=0.3)
+    fig.legend(loc="outside lower center", fontsize=7, ncols=3)
     return fig
 
 

@@ -105,7 +105,9 @@ def population_figures(
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
 ) -> list[Path]:
     """Per (population, variant, model, profile): the RNN safety frontier (where several k0
-    ran), the closest approach per backend, tracking against step time, performance profiles."""
+    ran), the closest approach per backend, tracking against step time, performance profiles;
+    per (population, profile) where the network ran in several models or row scalings: its
+    frontier over k0 rho with its cost (conditioning_frontier)."""
     figdir = out / "figures"
     made: list[Path] = []
     keys = ["population", "variant", "model", "profile"]
@@ -125,6 +127,11 @@ def population_figures(
             figs["frontier"] = population_plots.safety_frontier(part[rnn], refs)
         for what, fig in figs.items():
             made += plots.save(fig, run_file(figdir, f"{name}_{what}", ""), formats)
+    for k, (_, part) in enumerate(stat.groupby(["population", "profile"], sort=False)):
+        rnn = part[part["backend"].str.match(r"^rnn(:|$)")]
+        if rnn[["variant", "model"]].drop_duplicates().shape[0] > 1 and len(rnn) > 2:
+            fig = population_plots.conditioning_frontier(rnn)
+            made += plots.save(fig, run_file(figdir, f"frontier{k}_conditioning", ""), formats)
     return made
 
 
@@ -135,19 +142,28 @@ def write_report(
     env: dict[str, Any],
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
 ) -> None:
-    """summary.md, summary.tex, population.csv, population_runs.csv, environment.json,
+    """summary.md, summary.tex, population.csv, population_runs.csv, population_paired.csv
+    (McNemar tests), environment.json,
     figures/ (in formats) and README.md in out."""
     profiles = list(dict.fromkeys(df["profile"]))
     tables = comparison(df, "default") + [ranking(df, p) for p in profiles]
     runs = population.per_run(df)
     stat = population.statistics(runs) if len(runs) else pd.DataFrame()
     pop_tables = population.tables(stat) if len(stat) else []
+    if len(stat):
+        tests = population.paired_tests(runs)
+        pop_tables += [population.threshold_table(stat)]
+        pop_tables += [population.paired_table(tests)] if len(tests) else []
+        alone = population.equal_k0_rho(runs)
+        pop_tables += [population.equal_k0_rho_table(alone)] if len(alone) else []
     tables += pop_tables
     atomic_write(out / "summary.md", "\n".join(t.markdown() for t in tables))
     atomic_write(out / "summary.tex", latex_document(tables))
     if len(runs):
         atomic_write(out / "population_runs.csv", runs.to_csv(index=False, float_format="%.10g"))
         atomic_write(out / "population.csv", stat.to_csv(index=False, float_format="%.10g"))
+        paired = tests.to_csv(index=False, float_format="%.10g")
+        atomic_write(out / "population_paired.csv", paired)
     atomic_write(out / "environment.json", json.dumps(env, indent=2) + "\n")
     made = figures(df, out, per_backend=not env.get("quick"), formats=formats)
     made += population_figures(stat, runs, out, formats) if len(stat) else []
@@ -167,11 +183,26 @@ def write_report(
             else "ran serially too"
         ),
     )
-    body = [head, _provenance(df, sweep), "## Tables", "", *[t.markdown() for t in tables]]
+    crossed = population.crossed_lines(runs) if len(runs) else []
+    body = [head, _provenance(df, sweep), *_crossed_section(crossed)]
+    body += ["## Tables", "", *[t.markdown() for t in tables]]
     body += ["## Figures", ""]
     shown = "png" if "png" in formats else formats[0]
     body += [f"![{p.stem}](figures/{p.name})\n" for p in made if p.suffix == f".{shown}"]
     atomic_write(out / "README.md", "\n".join(body))
+
+
+def _crossed_section(lines: list[str]) -> list[str]:
+    """The runs whose links crossed, named (their depth in the tables is the cap d0)."""
+    if not lines:
+        return []
+    head = (
+        "## Capsule runs whose links crossed\n\nLinks of two robots intersected at some step "
+        "of these runs of the capsules model (link clearance 0: the tables' depth d0 there is "
+        "a cap, not a depth; capsule rows cannot see links once they cross). The point models "
+        "do not guard links; their crossed runs are counted in the tables' crossed column.\n"
+    )
+    return [head, *lines, ""]
 
 
 def _provenance(df: pd.DataFrame, sweep: Sweep) -> str:

@@ -1,5 +1,7 @@
-"""Statistics over a population of runs: rates and medians with seeded 95% bootstrap confidence
-intervals, Dolan-More performance profiles, Pareto fronts. Pure functions of arrays."""
+"""Statistics over a population of runs: rates with exact Clopper-Pearson intervals, medians
+with seeded 95% bootstrap confidence intervals, tests for paired data (McNemar's exact test of
+two rates on the same scenarios, the paired bootstrap of a difference of medians), Dolan-More
+performance profiles, Pareto fronts. Pure functions of arrays."""
 
 from __future__ import annotations
 
@@ -76,6 +78,86 @@ def rate(flags: np.ndarray, **kw) -> Estimate:
 def median(values: np.ndarray, **kw) -> Estimate:
     """The median with its bootstrap interval."""
     return bootstrap(values, np.median, **kw)
+
+
+def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> Estimate:
+    """The rate k / n with its exact (Clopper-Pearson) interval: the rates p at which seeing k
+    or more (low end), k or fewer (high end) of n has probability (1 - confidence) / 2, from
+    the beta quantiles. Never narrower than the nominal coverage; 0 or 1 where k is 0 or n."""
+    if n == 0:
+        return Estimate(math.nan, math.nan, math.nan, 0)
+    a = (1.0 - confidence) / 2
+    low = float(scipy.stats.beta.ppf(a, k, n - k + 1)) if k > 0 else 0.0
+    high = float(scipy.stats.beta.ppf(1 - a, k + 1, n - k)) if k < n else 1.0
+    return Estimate(k / n, low, high, n)
+
+
+def exact_rate(flags: np.ndarray, confidence: float = CONFIDENCE) -> Estimate:
+    """The share of true flags with its Clopper-Pearson interval."""
+    f = np.asarray(flags, dtype=bool)
+    return clopper_pearson(int(f.sum()), int(f.size), confidence)
+
+
+@dataclass(frozen=True)
+class McNemar:
+    """McNemar's exact test of two paired flags (a, b on the same n scenarios): only_a, only_b
+    the discordant counts (a true and b false, and the reverse); p the two-sided exact p-value
+    of the hypothesis that both rates are equal (only_a ~ Binomial(only_a + only_b, 1/2))."""
+
+    only_a: int
+    only_b: int
+    n: int
+    p: float
+
+    def text(self) -> str:
+        """'5 vs 0 discordant of 50, p = 0.0625'."""
+        return f"{self.only_a} vs {self.only_b} discordant of {self.n}, p = {self.p:.3g}"
+
+
+def mcnemar(a: np.ndarray, b: np.ndarray) -> McNemar:
+    """McNemar's exact test of flags a and b (n,) paired by scenario: p = min(1, 2 P(X <= min)),
+    X ~ Binomial(only_a + only_b, 1/2) (1 when no pair is discordant)."""
+    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"paired flags must have one shape, got {a.shape} and {b.shape}")
+    only_a, only_b = int((a & ~b).sum()), int((b & ~a).sum())
+    d = only_a + only_b
+    p = min(1.0, 2.0 * float(scipy.stats.binom.cdf(min(only_a, only_b), d, 0.5))) if d else 1.0
+    return McNemar(only_a, only_b, int(a.size), p)
+
+
+def paired_difference(
+    a: np.ndarray,
+    b: np.ndarray,
+    statistic: Callable[..., np.ndarray] = np.median,
+    *,
+    seed: int = SEED,
+    confidence: float = CONFIDENCE,
+    resamples: int = RESAMPLES,
+) -> Estimate:
+    """statistic(a) - statistic(b) for values (n,) paired by scenario, with the percentile
+    bootstrap interval that resamples scenarios (both values of a pair together). Pairs with
+    a non-finite value are left out."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    keep = np.isfinite(a) & np.isfinite(b)
+    a, b = a[keep], b[keep]
+    if a.size == 0:
+        return Estimate(math.nan, math.nan, math.nan, 0)
+    value = float(statistic(a, axis=-1) - statistic(b, axis=-1))
+    if a.size == 1 or (np.all(a == a[0]) and np.all(b == b[0])):
+        return Estimate(value, value, value, int(a.size))
+    res = scipy.stats.bootstrap(
+        (a, b),
+        lambda x, y, axis=-1: statistic(x, axis=axis) - statistic(y, axis=axis),
+        paired=True,
+        n_resamples=resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        rng=np.random.default_rng(seed),
+    )
+    ci = res.confidence_interval
+    return Estimate(value, float(ci.low), float(ci.high), int(a.size))
 
 
 def rule_of_three(n: int, confidence: float = CONFIDENCE) -> float:

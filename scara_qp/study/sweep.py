@@ -159,7 +159,7 @@ def _robots_range(v: Any, src: str, field: str) -> list[int]:
 
 
 POPULATION = {
-    "family": (s.choice("random"), "random"),
+    "family": (s.choice("random", "cluster"), "random"),  # seeded families, one N range
     "robots": (_robots_range, s.REQUIRED),
     "count": (_positive_int, s.REQUIRED),
     "first_seed": (_integer(0), 0),
@@ -189,11 +189,12 @@ GROUP = {
 
 
 def population(spec: Mapping[str, Any]) -> list[str]:
-    """The scenario names of a population table: scenario k is random-N:seed=S with
-    S = first_seed + k and N cycling through the robot-count range (N = lo + k mod (hi-lo+1))."""
+    """The scenario names of a population table: scenario k is FAMILY-N:seed=S (random or
+    cluster) with S = first_seed + k and N cycling through the robot-count range
+    (N = lo + k mod (hi-lo+1))."""
     lo, hi = spec["robots"]
-    first = spec["first_seed"]
-    return [f"random-{lo + k % (hi - lo + 1)}:seed={first + k}" for k in range(spec["count"])]
+    first, family = spec["first_seed"], spec["family"]
+    return [f"{family}-{lo + k % (hi - lo + 1)}:seed={first + k}" for k in range(spec["count"])]
 
 
 @dataclass(frozen=True)
@@ -286,7 +287,7 @@ def _scenarios(group: dict[str, Any], src: str, where: str) -> tuple[list[str], 
         pop = s.table(group.get("population"), POPULATION, src, f"{where}.population")
         lo, hi = pop["robots"]
         seeds = f"{pop['first_seed']}..{pop['first_seed'] + pop['count'] - 1}"
-        label = f"{pop['count']} random-N (N = {lo}..{hi}, seeds {seeds})"
+        label = f"{pop['count']} {pop['family']}-N (N = {lo}..{hi}, seeds {seeds})"
         drawn = population(pop)
         names += drawn
         member += [label] * len(drawn)

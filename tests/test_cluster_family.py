@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from test_random_family import SETTINGS, joints, link_distance
 
 from scara_qp.core.errors import ConfigError
-from scara_qp.model.cluster import pairs_needed
+from scara_qp.model.cluster import CLUSTER, cluster_markdown, pairs_needed
 from scara_qp.model.generate import RANDOM
 from scara_qp.model.scenario import load
 from scara_qp.study.sweep import population
@@ -89,7 +89,7 @@ def test_same_bytes_in_a_fresh_interpreter(tmp_path: Path) -> None:
     assert load("cluster-4").to_toml() == load("cluster-4:seed=0").to_toml()
 
 
-PINNED = "0000000000000000"  # sha256 of cluster-6:seed=3 as generated at this commit
+PINNED = "b7314008010de040"  # sha256 of cluster-6:seed=3 as generated at this commit
 
 
 @pytest.mark.parametrize("name", ["cluster-1", "cluster-33:seed=2", "cluster-4:seed=-1"])
@@ -102,3 +102,10 @@ def test_sweep_population_of_the_family() -> None:
     spec = {"family": "cluster", "robots": [4, 8], "count": 7, "first_seed": 2}
     names = population(spec)
     assert names[0] == "cluster-4:seed=2" and names[-1] == "cluster-5:seed=8"
+
+
+def test_readme_states_the_distribution_the_generator_draws() -> None:
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    assert cluster_markdown() in readme
+    for value in CLUSTER.values():
+        assert str(value) in cluster_markdown()

@@ -126,7 +126,7 @@ def test_bytes_do_not_depend_on_the_process(tmp_path: Path) -> None:
     assert hashlib.sha256(path.read_bytes()).hexdigest()[:16] == PINNED
 
 
-PINNED = "da1b8d971c0fd810"  # sha256 of random-5:seed=3 as generated at this commit
+PINNED = "aecf2121363fd563"  # sha256 of random-5:seed=3 (safety.rows written since issue 17)
 
 
 @pytest.mark.parametrize("name", ["random-1", "random-33:seed=2", "random-4:seed=-1"])

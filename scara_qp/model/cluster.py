@@ -56,7 +56,9 @@ def _work_points(rng: np.random.Generator, k: int) -> list[np.ndarray]:
     points = [np.zeros(2)]
     while len(points) < k:
         parent = points[int(rng.integers(len(points)))]
-        p = np.round(parent + rng.uniform(*CLUSTER["point_step"]) * _unit(rng.uniform(0, 7)), 4)
+        p = np.round(
+            parent + rng.uniform(*CLUSTER["point_step"]) * _unit(rng.uniform(0.0, 2 * math.pi)), 4
+        )
         if min(np.linalg.norm(p - q) for q in points) >= CLUSTER["point_gap"]:
             points.append(p)
     return points
@@ -160,3 +162,25 @@ register_family(
         f"cluster-N[:seed=S] (N = {CLUSTER_N[0]}..{CLUSTER_N[1]}, S >= 0; seed 0 if omitted)",
     )
 )
+
+
+def cluster_markdown() -> str:
+    """README's table of the cluster-N distribution, from CLUSTER (tested to be in README)."""
+    rows = [
+        ("work points", f"round(N / {CLUSTER['per_point']}) (at least 1): the first at the "
+         f"origin, each next one {CLUSTER['point_step']} m (uniform) from a uniformly chosen "
+         f"earlier one, at a uniform angle, at least {CLUSTER['point_gap']} m from every other"),
+        ("bases", "robot r at work point r mod K; its base "
+         f"{CLUSTER['base_distance']} m (uniform) from it, the bases of one point spread evenly "
+         f"around it plus a normal angle of s.d. {CLUSTER['angle_jitter']} rad, at least "
+         f"{RANDOM['base_gap']} m from every base"),
+        ("paths", f"circle (share {RANDOM['circle_share']}, radius uniform in "
+         f"{CLUSTER['radius']} m, centre uniform in a disc of {CLUSTER['offset']} m about the "
+         f"work point) or a line through the work point (length uniform in "
+         f"{CLUSTER['line_length']} m, uniform direction, there and back)"),
+        ("links, d0, period, run", "as random-N"),
+        ("kept when", "as random-N, and the desired critical points of at least ceil(3 N / 8) "
+         "robot pairs (3 at N = 8) come within d0"),
+    ]  # fmt: skip
+    lines = ["| what | drawn as |", "|---|---|"] + [f"| {a} | {b} |" for a, b in rows]
+    return "\n".join(lines)

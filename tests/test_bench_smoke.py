@@ -233,7 +233,9 @@ def test_default_quick_sweep_runs_end_to_end(tmp_path: Path) -> None:
     assert "paper-free_points_k0.png" in figures
     # the population groups under --quick: their first scenarios, tables and figures
     pop = df[df["population"].fillna("") != ""]
-    assert set(pop["scenario"]) == {f"random-{2 + k}:seed={k}" for k in range(4)}
+    drawn = {f"random-{2 + k}:seed={k}" for k in range(4)}
+    drawn |= {f"cluster-{4 + k}:seed={k}" for k in range(4)}
+    assert set(pop["scenario"]) == drawn
     assert (pop["active_steps"] > 0).any()
     assert {"population.csv", "population_runs.csv"} <= {p.name for p in out.iterdir()}
     assert {"population0_points_frontier.png", "population0_points_profiles.png"} <= figures

@@ -347,6 +347,7 @@ def test_defaults_are_filled_in() -> None:
         "link_radius": 0.0,
         "allow_unsafe_start": False,
         "cull": True,
+        "rows": "paper",
     }
     assert sc.raw["control"] == {"feedback_gain": 5.0, "regularization": 1e-3, "qdot_max": 3.0}
     assert sc.description == ""

@@ -193,7 +193,7 @@ def population(spec: Mapping[str, Any]) -> list[str]:
     cluster) with S = first_seed + k and N cycling through the robot-count range
     (N = lo + k mod (hi-lo+1))."""
     lo, hi = spec["robots"]
-    first, family = spec["first_seed"], spec["family"]
+    first, family = spec["first_seed"], spec.get("family", "random")
     return [f"{family}-{lo + k % (hi - lo + 1)}:seed={first + k}" for k in range(spec["count"])]
 
 

@@ -53,17 +53,26 @@ def test_fallback_and_crossings_are_marked() -> None:
 
 
 def test_paired_tests_compare_one_difference_at_a_time() -> None:
-    """A (3 of 4 safe) against B (4 of 4): one McNemar line, B the safer, 1 vs 0 discordant;
-    a variant of B that is unsafe on s0 is compared with B (variant alone differs) but not
-    with A (both differ)."""
+    """A (3 of 4 safe) against B (4 of 4): one McNemar line, B the safer, 1 vs 0 discordant,
+    shared with C (B's flags: one line 'B, C'); a variant of B that is unsafe on s0 is
+    compared with B (variant alone differs) but not with A (both differ); B:opt=1 (an option
+    variant) is compared with B, not with A."""
     rows = _rows()
-    extra = rows[(rows["backend"] == "B") & (rows["repeat"] == 0)].copy()
+    b = rows[(rows["backend"] == "B") & (rows["repeat"] == 0)]
+    extra = b.copy()
     extra["variant"] = 'safety.rows="unit"'
     extra.loc[extra["scenario"] == "s0", "min_guarded_distance"] -= 6e-3
-    tests = paired_tests(per_run(pd.concat([rows, extra], ignore_index=True)))
+    option = extra.copy()
+    option["variant"], option["backend"] = "", "B:opt=1"
+    same = b.assign(backend="C")
+    tests = paired_tests(per_run(pd.concat([rows, extra, option, same], ignore_index=True)))
     pairs = {(t["backend_a"], t["variant_a"], t["backend_b"], t["variant_b"]) for _, t in
              tests.iterrows()}  # fmt: skip
-    assert pairs == {("B", "", "A", ""), ("B", "", "B", 'safety.rows="unit"')}
+    assert pairs == {
+        ("B, C", "", "A", ""),
+        ("B", "", "B", 'safety.rows="unit"'),
+        ("B", "", "B:opt=1", ""),
+    }
     ab = tests[(tests["backend_b"] == "A")].iloc[0]
     assert (ab["safe_a"], ab["safe_b"], ab["only_a"], ab["only_b"]) == (4, 3, 1, 0)
     assert ab["p"] == pytest.approx(1.0)  # one discordant scenario: p = 2 * 0.5 = 1

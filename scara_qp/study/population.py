@@ -216,10 +216,23 @@ def threshold_table(stat: pd.DataFrame) -> Table:
     return Table(caption, header, rows, set())
 
 
+def _comparable(a: tuple[str, str], b: tuple[str, str]) -> bool:
+    """Whether two grid points (variant, backend spec) differ in one thing: the variant alone,
+    or the backend alone where both are at their defaults or both are one backend's options."""
+    if a[1] == b[1]:
+        return a[0] != b[0]
+    if a[0] != b[0]:
+        return False
+    name_a, name_b = a[1].partition(":")[0], b[1].partition(":")[0]
+    return name_a == name_b or (":" not in a[1] and ":" not in b[1])
+
+
 def paired_tests(runs: pd.DataFrame) -> pd.DataFrame:
     """McNemar's exact test for every two grid points of one population, model and profile
-    that differ in backend alone or in variant alone, ran on the same scenarios (paired by
-    name) and whose safe rates differ: one line each (a the safer, counts, p)."""
+    that differ in one thing (_comparable), ran on the same scenarios (paired by name) and
+    whose safe counts differ: a line each (a the safer, counts, p). Backends whose lines are
+    the same (identical safe flags: every exact solver, often) share one line, their names
+    joined by ', '."""
     acc = runs[runs["repeat"] == 0]
     lines = []
     for (pop, model, profile), part in acc.groupby(
@@ -232,7 +245,7 @@ def paired_tests(runs: pd.DataFrame) -> pd.DataFrame:
         keys = list(flags)
         for k, a in enumerate(keys):
             for b in keys[k + 1 :]:
-                if (a[0] != b[0]) == (a[1] != b[1]):  # both differ (or neither): not paired
+                if not _comparable(a, b):
                     continue
                 common = flags[a].index.intersection(flags[b].index)
                 fa = flags[a][common].to_numpy(bool)
@@ -251,7 +264,13 @@ def paired_tests(runs: pd.DataFrame) -> pd.DataFrame:
                     "safe_a": int(fa.sum()), "safe_b": int(fb.sum()),
                     "only_a": t.only_a, "only_b": t.only_b, "p": t.p,
                 })  # fmt: skip
-    return pd.DataFrame(lines)
+    tests = pd.DataFrame(lines)
+    for side in ("backend_a", "backend_b"):
+        if len(tests):
+            rest = [c for c in tests.columns if c != side]
+            tests = tests.groupby(rest, sort=False, dropna=False)[side].agg(", ".join)
+            tests = tests.reset_index()[list(lines[0])]
+    return tests
 
 
 def rnn_options(spec: str) -> tuple[float, float]:

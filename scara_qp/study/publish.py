@@ -129,7 +129,10 @@ def population_figures(
             made += plots.save(fig, run_file(figdir, f"{name}_{what}", ""), formats)
     for k, (_, part) in enumerate(stat.groupby(["population", "profile"], sort=False)):
         rnn = part[part["backend"].str.match(r"^rnn(:|$)")]
-        if rnn[["variant", "model"]].drop_duplicates().shape[0] > 1 and len(rnn) > 2:
+        if (
+            rnn[["variant", "model"]].drop_duplicates().shape[0] > 1
+            and rnn["backend"].nunique() > 1
+        ):
             fig = population_plots.conditioning_frontier(rnn)
             made += plots.save(fig, run_file(figdir, f"frontier{k}_conditioning", ""), formats)
     return made

@@ -48,6 +48,8 @@ def test_fallback_and_crossings_are_marked() -> None:
     assert stat.loc["A", "crossed_runs"] == "s3"
     text = tables(statistics(runs))[0].markdown()
     assert "(fallback in 1)" in text and "(capped at d0: 1 crossed)" in text
+    by_backend = {r[4]: r for r in threshold_table(statistics(runs)).rows}
+    assert by_backend["A"][-1] == "1" and by_backend["B"][-1] == "0"
     (line,) = crossed_lines(runs)
     assert "`A` on s3" in line and "40 steps" in line and "0.03 s" in line
 

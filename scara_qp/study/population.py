@@ -202,16 +202,18 @@ def threshold_table(stat: pd.DataFrame) -> Table:
     """The safe rate of every grid point at each depth threshold (THRESHOLDS), so that no
     conclusion hangs on one."""
     header = ["population", "model", "variant", "profile", "backend", "runs"]
-    header += [f"safe at d0 - {1e3 * t:g} mm" for t in THRESHOLDS]
+    header += [f"safe at d0 - {1e3 * t:g} mm" for t in THRESHOLDS] + ["runs with fallback"]
     rows = [
         [line["population"], line["model"], line["variant"] or "-", line["profile"],
          line["backend"], str(int(line["runs"]))]
         + [_cell(line, threshold_name(t), percent=True) for t in THRESHOLDS]
+        + [str(round(line["fell_back"] * line["runs"]))]
         for _, line in stat.iterrows()
     ]  # fmt: skip
     caption = (
         "Safe rate at depth thresholds: runs whose guarded distance never went below d0 minus "
-        "the threshold [95% Clopper-Pearson CI]"
+        "the threshold [95% Clopper-Pearson CI]; runs with fallback: runs in which some step's "
+        "command came from the simulator's fallback, not the backend"
     )
     return Table(caption, header, rows, set())
 
@@ -359,7 +361,7 @@ def paired_table(tests: pd.DataFrame) -> Table:
         "Paired safety tests: every two grid points of one population that differ in backend "
         "or in row scaling (variant) alone and whose safe counts differ, on the same "
         "scenarios; p: McNemar's exact two-sided test of equal safe rates (the discordant "
-        "scenarios only)"
+        "scenarios only). Runs that needed the fallback count as the population tables say"
     )
     return Table(caption, header, rows, set())
 

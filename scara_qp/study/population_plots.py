@@ -42,8 +42,10 @@ def safety_frontier(
             ax.annotate(f"n={int(line['runs'])}", (line["k0"], 100 * line["safe"]), fontsize=6,
                         xytext=(3, -8), textcoords="offset points", color=c)  # fmt: skip
     for k, (_, line) in enumerate(references.iterrows()):
+        fell = round(line.get("fell_back", 0.0) * line["runs"])
+        note = f", fallback in {fell}" if fell else ""
         ax.axhline(100 * line["safe"], color="0.3", lw=0.8, ls=(0, (4, 1 + k)),
-                   label=f"{line['backend']} (n={int(line['runs'])})")  # fmt: skip
+                   label=f"{line['backend']} (n={int(line['runs'])}{note})")  # fmt: skip
     ax.set_xscale("log")
     ax.set_xlabel("network gain k0 [1/s]")
     ax.set_ylabel(f"safe runs [%] (d0 - {1e3 * SAFETY_TOL:g} mm held)")

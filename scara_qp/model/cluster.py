@@ -14,23 +14,22 @@ have desired critical points within d0 of each other.
 from __future__ import annotations
 
 import math
-import re
 from typing import Any
 
 import numpy as np
 
 from ..core.errors import ConfigError
-from .families import Family, register_family
+from .families import register_family
 from .generate import (
     RANDOM,
-    RANDOM_DT,
-    RANDOM_DURATION,
     RANDOM_N,
     _acceptable,
     _fits,
+    _table,
     _uniform,
     _unit,
     desired_distances,
+    seeded_family,
 )
 
 CLUSTER_N = RANDOM_N  # sweep populations take one robot range for both families
@@ -111,13 +110,7 @@ def _draw(rng: np.random.Generator, n: int) -> dict[str, Any] | None:
             robots.pop()
         else:
             return None
-    return {
-        "dt": RANDOM_DT,
-        "duration": RANDOM_DURATION,
-        "safety": {"model": "points", "d0": d0, "gain": 10.0},
-        "control": {"feedback_gain": 5.0, "regularization": 1e-3, "qdot_max": 3.0},
-        "robots": robots,
-    }
+    return _table(d0, robots)
 
 
 def interacting_pairs(sc) -> int:
@@ -154,14 +147,7 @@ def cluster_scenario(n: int, seed: int, src: str) -> dict[str, Any]:
     raise ConfigError(src, "", f"no valid cluster-{n} scenario in {ATTEMPTS} draws of seed {seed}")
 
 
-register_family(
-    Family(
-        "cluster",
-        re.compile(r"cluster-(\d+)(?::seed=(\d+))?"),
-        lambda m, src: cluster_scenario(int(m.group(1)), int(m.group(2) or 0), src),
-        f"cluster-N[:seed=S] (N = {CLUSTER_N[0]}..{CLUSTER_N[1]}, S >= 0; seed 0 if omitted)",
-    )
-)
+register_family(seeded_family("cluster", cluster_scenario, CLUSTER_N))
 
 
 def cluster_markdown() -> str:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -186,6 +187,11 @@ def _draw(rng: np.random.Generator, n: int) -> dict[str, Any] | None:
             robots.pop()
     if len(robots) < n or not _fits(robots[:1], d0):
         return None
+    return _table(d0, robots)
+
+
+def _table(d0: float, robots: list[dict[str, Any]]) -> dict[str, Any]:
+    """A generated scenario's table: the random family's run settings, d0 and the robots."""
     return {
         "dt": RANDOM_DT,
         "duration": RANDOM_DURATION,
@@ -310,11 +316,18 @@ register_family(
         f"grid-N (N = {N_MIN}..{N_MAX})",
     )
 )
-register_family(
-    Family(
-        "random",
-        re.compile(r"random-(\d+)(?::seed=(\d+))?"),
-        lambda m, src: random_scenario(int(m.group(1)), int(m.group(2) or 0), src),
-        f"random-N[:seed=S] (N = {RANDOM_N[0]}..{RANDOM_N[1]}, S >= 0; seed 0 if omitted)",
+
+
+def seeded_family(
+    name: str, draw: Callable[[int, int, str], dict[str, Any]], robots: tuple[int, int]
+) -> Family:
+    """The family NAME-N[:seed=S] of draw(N, S, src) -> raw table (seed 0 if omitted)."""
+    return Family(
+        name,
+        re.compile(name + r"-(\d+)(?::seed=(\d+))?"),
+        lambda m, src: draw(int(m.group(1)), int(m.group(2) or 0), src),
+        f"{name}-N[:seed=S] (N = {robots[0]}..{robots[1]}, S >= 0; seed 0 if omitted)",
     )
-)
+
+
+register_family(seeded_family("random", random_scenario, RANDOM_N))

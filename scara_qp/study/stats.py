@@ -57,9 +57,24 @@ def bootstrap(
     value = float(statistic(v, axis=-1))
     if v.size == 1 or np.all(v == v[0]):
         return Estimate(value, value, value, int(v.size))
+    return _percentile((v,), statistic, value, seed, confidence, resamples)
+
+
+def _percentile(
+    data: tuple[np.ndarray, ...],
+    statistic: Callable[..., np.ndarray],
+    value: float,
+    seed: int,
+    confidence: float,
+    resamples: int,
+    paired: bool = False,
+) -> Estimate:
+    """value with the seeded percentile bootstrap interval of statistic over data (samples
+    of equal length n; paired: resampled together)."""
     res = scipy.stats.bootstrap(
-        (v,),
+        data,
         statistic,
+        paired=paired,
         n_resamples=resamples,
         confidence_level=confidence,
         method="percentile",
@@ -67,7 +82,7 @@ def bootstrap(
         rng=np.random.default_rng(seed),
     )
     ci = res.confidence_interval
-    return Estimate(value, float(ci.low), float(ci.high), int(v.size))
+    return Estimate(value, float(ci.low), float(ci.high), int(data[0].size))
 
 
 def rate(flags: np.ndarray, **kw) -> Estimate:
@@ -146,18 +161,11 @@ def paired_difference(
     value = float(statistic(a, axis=-1) - statistic(b, axis=-1))
     if a.size == 1 or (np.all(a == a[0]) and np.all(b == b[0])):
         return Estimate(value, value, value, int(a.size))
-    res = scipy.stats.bootstrap(
-        (a, b),
-        lambda x, y, axis=-1: statistic(x, axis=axis) - statistic(y, axis=axis),
-        paired=True,
-        n_resamples=resamples,
-        confidence_level=confidence,
-        method="percentile",
-        vectorized=True,
-        rng=np.random.default_rng(seed),
-    )
-    ci = res.confidence_interval
-    return Estimate(value, float(ci.low), float(ci.high), int(a.size))
+
+    def difference(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+        return statistic(x, axis=axis) - statistic(y, axis=axis)
+
+    return _percentile((a, b), difference, value, seed, confidence, resamples, paired=True)
 
 
 def rule_of_three(n: int, confidence: float = CONFIDENCE) -> float:

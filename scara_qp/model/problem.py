@@ -4,6 +4,8 @@
 
 x (2N,) [rad/s] stacks the joint velocities of all robots. Each barrier row touches two robots:
 row r reads a_i[r] . x[2 i_r : 2 i_r + 2] + a_j[r] . x[2 j_r : 2 j_r + 2] <= h[r]. See DESIGN.md.
+Each row is scaled as the scenario's safety.rows says (_row_scale: the same feasible set and
+minimiser under every scaling; docs/design.md, "Conditioning").
 """
 
 from __future__ import annotations

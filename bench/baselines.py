@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 import qpsolvers
 
+from scara_qp import Builder, Scenario
 from scara_qp.core.jit import njit
 from scara_qp.model.clearance import LINK_PAIRS, disc_gap
 from scara_qp.model.geometry import closest_params
-from scara_qp.model.problem import Builder, _emit, _pack, _setup
-from scara_qp.model.scenario import Scenario
+from scara_qp.model.problem import _emit, _pack, _setup
 
 # Critical-point pairs (a of robot i, b of robot j) of the points model; base-base is constant.
 POINT_PAIRS = [(a, b) for a in range(3) for b in range(3) if (a, b) != (0, 0)]

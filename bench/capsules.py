@@ -15,9 +15,8 @@ import argparse
 
 import numpy as np
 
+from scara_qp import Builder, simulate
 from scara_qp.backends import make_backend
-from scara_qp.model.problem import Builder
-from scara_qp.simulation.simulate import simulate
 
 from .baselines import LinkPairBuilder
 from .common import load, med_us, p95_us

@@ -10,11 +10,9 @@ from functools import cache
 
 import numpy as np
 
+from scara_qp import QP, Scenario, Trace, simulate
 from scara_qp.backends import available, make_backend, timed_solve
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP
-from scara_qp.model.scenario import Scenario
-from scara_qp.simulation.simulate import Trace, simulate
 
 # The two recorded sequences of target 2 and of the pytest-benchmark suite: (name, overrides).
 # paper-encounter's barrier rows appear from step ~900 and bind from ~1900: 3 s covers both.

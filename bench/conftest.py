@@ -12,8 +12,7 @@ from dataclasses import dataclass
 import pytest
 
 from bench.common import LARGE, SMALL, fresh, record
-from scara_qp.model.problem import QP
-from scara_qp.simulation.simulate import Trace
+from scara_qp import QP, Trace
 
 WINDOWS = {"N=3": (SMALL, slice(1500, 2500)), "N=32": (LARGE, slice(0, 100))}
 SIZES = tuple(WINDOWS)

@@ -17,9 +17,8 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
+from scara_qp import Builder, simulate
 from scara_qp.backends import make_backend
-from scara_qp.model.problem import Builder
-from scara_qp.simulation.simulate import simulate
 
 from .common import FAST, KIND, load, log_slope
 

@@ -24,12 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from scara_qp import Builder, simulate
 from scara_qp.backends import make_backend, timed_solve
 from scara_qp.backends.kkt import residuals, violation_and_active
 from scara_qp.backends.patterns import Window
 from scara_qp.model.clearance import metric_pairs, pair_gaps
-from scara_qp.model.problem import Builder
-from scara_qp.simulation.simulate import simulate
 
 from .baselines import loop_build, naive_run
 from .common import (

@@ -6,7 +6,7 @@ import pytest
 
 from bench.baselines import loop_build
 from bench.conftest import SIZES
-from scara_qp.model.problem import Builder
+from scara_qp import Builder
 
 LOOP_STATES = {"N=3": 1000, "N=32": 5}  # the loop builder takes ~20 ms a call at N = 32
 

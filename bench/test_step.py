@@ -7,8 +7,8 @@ import numpy as np
 
 from bench.baselines import naive_run
 from bench.common import SMALL, load
+from scara_qp import simulate
 from scara_qp.backends import make_backend
-from scara_qp.simulation.simulate import simulate
 
 STEPS = 2000
 GROUP = f"step N=3: {STEPS} closed-loop steps per round"

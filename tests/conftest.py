@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from scara_qp import QP, Builder
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP, Builder
 
 
 def random_qps(

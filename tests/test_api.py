@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 import scara_qp
-from scara_qp.simulation.metrics import summarize
+from scara_qp import summarize
 from scara_qp.simulation.outputs import TRACE_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]

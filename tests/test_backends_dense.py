@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import contact_qps
 
+from scara_qp import QP, BackendError, Builder
 from scara_qp.backends import REGISTRY, Status, daqp_capi, make_backend, reference
 from scara_qp.backends import daqp as daqp_backend
 from scara_qp.backends import piqp as piqp_backend
@@ -16,9 +17,7 @@ from scara_qp.backends import quadprog as quadprog_backend
 from scara_qp.backends.base import failed
 from scara_qp.backends.kkt import residuals
 from scara_qp.backends.qpsolvers import make_qpsolvers_backend
-from scara_qp.core.errors import BackendError
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP, Builder
 from scara_qp.model.scenario import MODELS
 
 qpsolvers = pytest.importorskip("qpsolvers")

@@ -15,15 +15,14 @@ import numpy as np
 import pytest
 from conftest import contact_qps, random_qps
 
+from scara_qp import QP, BackendError, Builder
 from scara_qp.backends import Status, make_backend
 from scara_qp.backends import clarabel as clarabel_backend
 from scara_qp.backends import osqp as osqp_backend
 from scara_qp.backends import proxqp as proxqp_backend
 from scara_qp.backends.kkt import residuals
 from scara_qp.backends.patterns import Window
-from scara_qp.core.errors import BackendError
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP, Builder
 
 quadprog = pytest.importorskip("quadprog")
 

@@ -9,10 +9,9 @@ import pytest
 from conftest import seg_params
 
 from bench.baselines import LinkPairBuilder, loop_build, naive_run, naive_solve
+from scara_qp import Builder, simulate
 from scara_qp.backends import make_backend
 from scara_qp.model import scenario
-from scara_qp.model.problem import Builder
-from scara_qp.simulation.simulate import simulate
 
 SPECS = ["paper-encounter", "line-4"]
 

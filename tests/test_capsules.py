@@ -16,11 +16,9 @@ import pytest
 import qpsolvers
 
 from bench.baselines import LinkPairBuilder
+from scara_qp import QP, Builder, Trace, simulate
 from scara_qp.backends import REGISTRY, available, make_backend
-from scara_qp.model import scenario
-from scara_qp.model.kinematics import Arms
-from scara_qp.model.problem import QP, Builder
-from scara_qp.simulation.simulate import Trace, simulate
+from scara_qp.model import Arms, scenario
 
 LINK = 3  # a row's link w is coded LINK + w (QP.feature_i); critical point k is k
 FD_STEP = 1e-6

@@ -16,11 +16,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from scara_qp import simulate, summarize
 from scara_qp.backends import REGISTRY, Status, make_backend
 from scara_qp.cli import backends_markdown, main
 from scara_qp.model import scenario
-from scara_qp.simulation.metrics import summarize
-from scara_qp.simulation.simulate import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = Path(sys.executable).parent / "scara-qp"

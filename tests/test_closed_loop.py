@@ -7,11 +7,11 @@ from functools import cache
 import numpy as np
 import pytest
 
+from scara_qp import Trace, simulate, summarize
 from scara_qp.backends import REGISTRY, available, make_backend
 from scara_qp.model import scenario
-from scara_qp.simulation.metrics import per_robot_tracking, summarize
+from scara_qp.simulation.metrics import per_robot_tracking
 from scara_qp.simulation.outputs import trace_csv
-from scara_qp.simulation.simulate import Trace, simulate
 
 BACKENDS = available()
 EXACT = [b for b in BACKENDS if REGISTRY[b].exact]

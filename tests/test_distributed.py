@@ -7,7 +7,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from scara_qp.core.errors import ScaraQPError
+from scara_qp import ScaraQPError
 from scara_qp.study.harness import run_sweep
 from scara_qp.study.sweep import read_sweep
 

@@ -21,9 +21,9 @@ import quadprog
 from conftest import contact_qps
 from scipy.optimize import linprog
 
+from scara_qp import QP
 from scara_qp.backends import fallback
 from scara_qp.backends.fallback import relaxed_solve
-from scara_qp.model.problem import QP
 
 
 def qp_solve(qp: QP, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -32,10 +32,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from scara_qp import ConfigError, Trace, simulate
 from scara_qp.backends import PROFILES, REGISTRY, Status, available, make_backend
-from scara_qp.core.errors import ConfigError
 from scara_qp.model import scenario
-from scara_qp.simulation.simulate import FALLBACKS, Trace, simulate
+from scara_qp.simulation.simulate import FALLBACKS
 
 BACKENDS = available()
 EXACT = [b for b in BACKENDS if REGISTRY[b].exact]

@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scara_qp.model import scenario
-from scara_qp.model.kinematics import Arms
+from scara_qp.model import Arms, scenario
 from scara_qp.model.trajectory import from_specs
 
 FD_STEP = 1e-6

@@ -11,13 +11,12 @@ from functools import cache
 import numpy as np
 import pytest
 
+from scara_qp import QP, Trace
 from scara_qp.backends.kkt import constraint_violation, residuals
-from scara_qp.model import scenario
+from scara_qp.model import Arms, scenario
 from scara_qp.model.clearance import metric_pairs, min_distances, pair_distances
-from scara_qp.model.kinematics import Arms
-from scara_qp.model.problem import QP
 from scara_qp.simulation import metrics
-from scara_qp.simulation.simulate import FALLBACKS, Trace
+from scara_qp.simulation.simulate import FALLBACKS
 from scara_qp.study import harness
 
 D0 = 0.03  # paper-free's safety.d0

@@ -13,11 +13,10 @@ from matplotlib.colors import to_hex, to_rgb
 from matplotlib.figure import Figure
 from PIL import Image
 
+from scara_qp import ScaraQPError, Trace, simulate
 from scara_qp.backends import REGISTRY, make_backend
-from scara_qp.core.errors import ScaraQPError
 from scara_qp.model import scenario
 from scara_qp.simulation.outputs import write_run
-from scara_qp.simulation.simulate import Trace, simulate
 from scara_qp.study.animate import _discs, animate_run
 from scara_qp.study.plots import (
     backend_color,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import qpsolvers
 
+from scara_qp import QP, Builder
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP, Builder
 
 SPECS = ("paper-encounter", "paper-free")
 # DESIGN.md, not the module's table (capsules: candidates; repeats of a point pair are absent)

@@ -13,10 +13,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from scara_qp import ConfigError, load
 from scara_qp.cli import main
-from scara_qp.core.errors import ConfigError
 from scara_qp.model.generate import RANDOM, RANDOM_N, random_markdown
-from scara_qp.model.scenario import load
 from scara_qp.study.sweep import digest
 
 SETTINGS = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -10,8 +10,8 @@ import pytest
 from conftest import contact_qps
 
 import scara_qp.backends.reference as reference
+from scara_qp import load
 from scara_qp.backends import make_backend
-from scara_qp.model.scenario import load
 
 sim = importlib.import_module(
     "scara_qp.simulation.simulate"

@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from scara_qp import QP, Builder, Trace, simulate
 from scara_qp.backends import Backend, Solution, Status, available, make_backend
 from scara_qp.backends.base import failed
 from scara_qp.backends.fallback import relaxed_solve
 from scara_qp.cli import main
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP, Builder
-from scara_qp.simulation.simulate import FALLBACKS, Trace, simulate
+from scara_qp.simulation.simulate import FALLBACKS
 from scara_qp.study.harness import step_success
 
 BACKENDS = available()

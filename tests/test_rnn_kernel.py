@@ -17,11 +17,9 @@ import numpy as np
 import pytest
 from conftest import contact_qps
 
+from scara_qp import QP, load, simulate
 from scara_qp.backends import make_backend
 from scara_qp.backends.reference import reference_solve
-from scara_qp.model.problem import QP
-from scara_qp.model.scenario import load
-from scara_qp.simulation.simulate import simulate
 
 DT = 1e-3
 

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from scara_qp.core.errors import ConfigError, ScaraQPError
+from scara_qp import ConfigError, ScaraQPError
 from scara_qp.model import scenario
 
 PRESETS = scenario.preset_names()

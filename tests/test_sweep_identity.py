@@ -9,8 +9,7 @@ from pathlib import Path
 import pytest
 
 import scara_qp.study.harness as harness
-from scara_qp.core.errors import ConfigError
-from scara_qp.model.scenario import load
+from scara_qp import ConfigError, load
 from scara_qp.study.environment import provenance
 from scara_qp.study.harness import read_results, reusable, run_sweep
 from scara_qp.study.sweep import population, read_sweep

@@ -8,10 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from scara_qp.backends import make_backend
+from scara_qp import make_backend, simulate, summarize
 from scara_qp.model import scenario
-from scara_qp.simulation.metrics import barrier_slack, summarize
-from scara_qp.simulation.simulate import simulate
+from scara_qp.simulation.metrics import barrier_slack
 
 TAU = 1e-6  # [s] central-difference step of the points' velocities
 

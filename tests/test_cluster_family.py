@@ -15,10 +15,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from test_random_family import SETTINGS, joints, link_distance
 
-from scara_qp.core.errors import ConfigError
+from scara_qp import ConfigError, load
 from scara_qp.model.cluster import CLUSTER, cluster_markdown, pairs_needed
 from scara_qp.model.generate import RANDOM
-from scara_qp.model.scenario import load
 from scara_qp.study.sweep import population
 
 

@@ -7,10 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scara_qp import QP, Builder, simulate
 from scara_qp.backends import REGISTRY, available, make_backend
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP, Builder
-from scara_qp.simulation.simulate import simulate
 
 SCENARIO = "random-6:seed=32"  # the audit's deepest capsule run: several pairs near contact
 STEPS = 20

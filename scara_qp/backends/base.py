@@ -24,6 +24,15 @@ class Status(StrEnum):
     TRACKING = "tracking"  # the rnn in tracking mode: its state after dt, not a converged answer
 
 
+# Statuses as small integers, for compiled code (the compiled closed loop and the step kernels
+# it calls): a status is CODES[code].
+CODES = tuple(Status)
+SOLVED, INACCURATE, MAX_ITER, FAILED, TRACKING = (
+    CODES.index(s)
+    for s in (Status.SOLVED, Status.INACCURATE, Status.MAX_ITER, Status.FAILED, Status.TRACKING)
+)
+
+
 @dataclass(frozen=True, slots=True)
 class Solution:
     """One solve's answer. x (n,) [rad/s]; z (m,) >= 0 duals of G x <= h; z_box (n,) box duals

@@ -33,9 +33,10 @@ from typing import Any
 import numpy as np
 
 from ..core.jit import njit
+from ..core.native import call_ppp
 from ..model.problem import QP
 from . import daqp_capi
-from .base import EPS, WARM, Backend, Option, Solution, Status, failed
+from .base import CODES, EPS, FAILED, WARM, Backend, Option, Solution, Status, failed
 from .registry import register
 
 DAQP_INF = 1e30  # DAQP treats bounds at or beyond this as absent
@@ -54,6 +55,7 @@ STATUS = {
     -7: Status.MAX_ITER,  # time limit
     -8: Status.FAILED,  # unsupported problem combination
 }
+FLAG_CODES = np.array([CODES.index(STATUS.get(flag, Status.FAILED)) for flag in range(-8, 3)])
 
 
 def daqp_settings(eps: float | None, max_iter: int | None) -> dict[str, Any]:
@@ -106,13 +108,12 @@ class DAQP(Backend):
         """How DAQP is called: "c_api" or "daqp.solve"."""
         return "c_api" if self._api is not None else "daqp.solve"
 
-    def _buffers(self, qp: QP) -> None:
+    def _buffers(self, n: int, R: int) -> None:
         """Kept inputs for n variables and up to R rows, in one float buffer (one argument of
         the compiled call, see _split): dense H, f (n,), A storage for N + R rows, bounds for
         n + R constraints, the factors (N, 3) r00, r01, r11, z by candidate row id (R,) kept
         zero between steps; sense (n + R,); I, the Hessian of the structured form; with c_api
         one DAQP problem per form. `_views` caches daqp.solve's arguments per (form, m)."""
-        n, R = qp.n, qp.n_candidates
         N = n // 2
         self._kept = np.zeros(n * n + n + (N + R) * n + 2 * (n + R) + 3 * N + R)
         self._dense, self._f, self._A, self._bu, self._bl, self._fac, _ = _split(self._kept, N, R)
@@ -130,7 +131,7 @@ class DAQP(Backend):
     def _write(self, qp: QP) -> bool:
         """Write this step's inputs into the kept buffers; whether it is in the structured form."""
         if self._candidates != qp.n_candidates or self._f.shape[0] != qp.n:
-            self._buffers(qp)
+            self._buffers(qp.n, qp.n_candidates)
         ids, z, z_box = self._prev if self.settings["warm_start"] else _COLD
         return _inputs(self.settings["structured"], qp.H_blocks, qp.f, qp.values, qp.columns,
                        qp.h, qp.row_id, qp.lb, qp.ub, ids, z, z_box, self._kept,
@@ -174,6 +175,48 @@ class DAQP(Backend):
         _recover(structured, self._fac, y, lam, x, z, z_box)
         self._prev = (qp.row_id, z, z_box)
         return Solution(x, z, z_box, status, iterations, own)
+
+
+    def compiled(self, n: int, R: int) -> tuple | None:
+        """solve_compiled's state for n variables and R candidate rows (kept buffers, both
+        problems and the warm start), or None where DAQP is not called through its C API."""
+        if self._api is None:
+            return None
+        self._buffers(n, R)
+        forms = tuple(self._direct[s].kernel_arrays() for s in (True, False))
+        flags = (0, 0, self.settings["warm_start"], self.settings["structured"], self._api.address)
+        prev = np.zeros(R, dtype=np.int64), np.zeros(R), np.zeros(n)
+        return np.array(flags, dtype=np.int64), self._kept, self._sense, forms, *prev
+
+
+@njit
+def solve_compiled(Hb, f, values, columns, h, row_id, lb, ub, state, x, z, z_box):
+    """DAQP.solve for compiled code: the same inputs, call and answer as the C API path of
+    DAQP.solve, into x (n,), z (m,), z_box (n,). state is DAQP.compiled's: flags (have a warm
+    start, its rows, warm_start, structured, the address of daqp_quadprog), the kept buffer and
+    sense, both problems' arrays, the warm start by row. Returns (status code, iterations, solver
+    time [s], nan after a failure as failed() gives)."""
+    flags, kept, sense, forms, ids, zs, zbs = state
+    n, m = f.shape[0], h.shape[0]
+    k = flags[1] if flags[0] and flags[2] else 0
+    zb_prev = zbs if flags[0] and flags[2] else zbs[:0]
+    structured = _inputs(flags[3] != 0, Hb, f, values, columns, h, row_id, lb, ub, ids[:k],
+                         zs[:k], zb_prev, kept, sense)  # fmt: skip
+    problem, result, result_ints, y, lam, settings = forms[0 if structured else 1]
+    problem[1] = n + m
+    call_ppp(flags[4], result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
+    flag, iterations = result_ints[daqp_capi.EXITFLAG], result_ints[daqp_capi.ITER]
+    own = result[daqp_capi.SOLVE_TIME] + result[daqp_capi.SETUP_TIME]
+    code = FLAG_CODES[flag + 8] if -8 <= flag <= 2 else FAILED
+    if flag < 0:
+        flags[0] = 0
+        x[:], z[:], z_box[:] = 0.0, 0.0, 0.0
+        return code, iterations, np.nan
+    fac = _split(kept, n // 2, sense.shape[0] - n)[5]
+    _recover(structured, fac, y, lam, x, z, z_box)
+    flags[0], flags[1] = 1, m
+    ids[:m], zs[:m], zbs[:] = row_id, z, z_box
+    return code, iterations, own
 
 
 @njit

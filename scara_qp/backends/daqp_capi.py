@@ -49,12 +49,12 @@ class Direct:
         self._arrays = arrays  # the structs point into these: keep them alive
         self.x, self.lam = np.zeros(n), np.zeros(bupper.shape[0])
         self.problem = np.zeros(WORDS, dtype=np.int64)
-        self._ints = self.problem.view(np.int32)
-        self._ints[0], self._ints[2] = n, ms
+        self.problem_ints = self.problem.view(np.int32)
+        self.problem_ints[0], self.problem_ints[2] = n, ms
         self.problem[2:8] = [a.ctypes.data for a in arrays]
         self.result = np.zeros(WORDS)
         self.result.view(np.int64)[:2] = self.x.ctypes.data, self.lam.ctypes.data
-        self._result_ints = self.result.view(np.int32)
+        self.result_ints = self.result.view(np.int32)
         self.settings = settings
         self._call = functools.partial(
             quadprog, self.result.ctypes.data, self.problem.ctypes.data, settings.ctypes.data
@@ -63,10 +63,16 @@ class Direct:
     def solve(self, m: int) -> tuple[int, int, float]:
         """(exitflag, iterations, solve + setup time [s]) with m constraints in all; the answer
         is in x and lam[:m] until the next call."""
-        self._ints[1] = m
+        self.problem_ints[1] = m
         self._call()
-        ints, own = self._result_ints, self.result.item(SOLVE_TIME) + self.result.item(SETUP_TIME)
+        ints, own = self.result_ints, self.result.item(SOLVE_TIME) + self.result.item(SETUP_TIME)
         return ints.item(EXITFLAG), ints.item(ITER), own
+
+    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """What compiled code needs to call DAQP on this problem (daqp.solve_compiled): the
+        problem struct as int32 words, the result struct as float64 and as int32 words, x, lam
+        and the settings struct."""
+        return self.problem_ints, self.result, self.result_ints, self.x, self.lam, self.settings
 
 
 class API:
@@ -75,6 +81,7 @@ class API:
     def __init__(self, lib: ctypes.CDLL) -> None:
         self.quadprog = lib.daqp_quadprog
         self.quadprog.argtypes, self.quadprog.restype = [ctypes.c_void_p] * 3, ctypes.c_int
+        self.address = ctypes.cast(self.quadprog, ctypes.c_void_p).value  # for compiled calls
         fill = lib.daqp_default_settings
         fill.argtypes, fill.restype = [ctypes.c_void_p], None
         self.defaults = np.zeros(WORDS)

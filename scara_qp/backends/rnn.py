@@ -17,13 +17,12 @@ import numpy as np
 
 from ..core.errors import BackendError
 from ..model.problem import QP
-from .base import EPS, Backend, Option, Solution, Status
-from .kkt import gradient_of_rows
+from .base import CODES, EPS, Backend, Option, Solution, Status
 from .registry import register
-from .rnn_kernel import HAVE_NUMBA, step_bound, substeps_numpy
+from .rnn_kernel import HAVE_NUMBA, a_max, box_multiplier, gather, keep, substeps_numpy
 
 if HAVE_NUMBA:
-    from .rnn_kernel import substeps_compiled
+    from .rnn_kernel import converged_step, tracking_step
 
 
 class _Network(Backend):
@@ -32,43 +31,49 @@ class _Network(Backend):
     package = None
 
     def reset(self) -> None:
-        self._x: np.ndarray | None = None
-        self._lam = np.zeros(0)
+        self._x, self._lam = np.zeros(0), np.zeros(0)
 
     def _state(self, qp: QP) -> tuple[np.ndarray, np.ndarray]:
-        if self._x is None or self._x.shape[0] != qp.n or self._lam.shape[0] != qp.n_candidates:
+        """The kept state (x (n,), lam by candidate row id (R,)), zero at the start."""
+        if self._x.shape[0] != qp.n or self._lam.shape[0] != qp.n_candidates:
             self._x, self._lam = np.zeros(qp.n), np.zeros(qp.n_candidates)
-        return self._x.copy(), self._lam[qp.row_id]
+        return self._x, self._lam
 
-    def _keep(self, qp: QP, x: np.ndarray, lam: np.ndarray) -> None:
-        self._x = x
-        self._lam = np.zeros(qp.n_candidates)  # culled rows provably inactive: multiplier 0
-        self._lam[qp.row_id] = lam
+    def compiled(self, n: int, R: int) -> tuple | None:
+        """The kept state the step kernels update (tracking_step, converged_step) for n
+        variables and R candidate rows, or None without numba or with compiled=false."""
+        if not (self.settings["compiled"] and HAVE_NUMBA):
+            return None
+        self._x, self._lam = np.zeros(n), np.zeros(R)
+        return self._x, self._lam
 
-    def _run(self, qp: QP, x, lam, a: float, nsub: int, tol: float, check: int):
-        cols = np.ascontiguousarray(qp.columns)
-        vals = np.ascontiguousarray(qp.values)
+    def _numpy(self, qp: QP, x, lam, a: float, nsub: int, tol: float, check: int):
+        """The substeps in numpy (compiled=false), then the kept state and z_box."""
         rho = self.settings["rho"]
-        if self.settings["compiled"] and HAVE_NUMBA:
-            return substeps_compiled(
-                qp.H_blocks, qp.f, cols, vals, qp.h, qp.lb, qp.ub, x, lam, a, rho, nsub, tol, check
-            )
-        return substeps_numpy(
+        out = substeps_numpy(
             qp.H_blocks, qp.f, qp.G, qp.h, qp.lb, qp.ub, x, lam, a, rho, nsub, tol, check
         )
-
-    def _solution(self, qp: QP, x, lam, status: Status, iterations: int) -> Solution:
-        """z = lambda; z_box = y - P_box(y), y = x - (H x + f + G^T z): the multiplier the
-        network's projection carries (>= 0 only where it clips at the upper bound, <= 0 at the
-        lower). Then the dual residual is |x - P_box(y)|, the network's distance from KKT."""
-        grad = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1) + qp.f + gradient_of_rows(qp, lam)
-        y = x - grad
-        z_box = y - np.clip(y, qp.lb, qp.ub)
-        return Solution(x, lam, z_box, status, iterations)
+        keep(*self._state(qp), qp.row_id, x, lam)
+        return out
 
     def _a_max(self, qp: QP) -> float:
-        bound = self.settings["rho"] * step_bound(qp.H_blocks, qp.columns, qp.values, qp.n)
-        return min(1.0, 1.0 / max(bound, 1e-300))
+        return a_max(qp.H_blocks, qp.columns, qp.values, qp.n, self.settings["rho"])
+
+    def _answer(self, qp: QP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Fresh x (n,), lam (m,), z_box (n,) for one answer."""
+        return np.empty(qp.n), np.empty(qp.m), np.empty(qp.n)
+
+    def _solution(self, qp: QP, x, lam, z_box, status: Status, iterations: int) -> Solution:
+        """z = lambda and z_box (box_multiplier): then the dual residual is |x - P_box(y)|,
+        the network's distance from KKT."""
+        if not self._fast:
+            box_multiplier(qp.H_blocks, qp.f, qp.columns, qp.values, qp.lb, qp.ub, x, lam, z_box)
+        return Solution(x, lam, z_box, status, iterations)
+
+    @property
+    def _fast(self) -> bool:
+        """Whether the whole step runs in one compiled call (tracking_step, converged_step)."""
+        return self.settings["compiled"] and HAVE_NUMBA
 
 
 MAX_SUBSTEPS = 10**6  # per control step (measured: 26 ms a step at N = 3; 1e9 would take 26 s)
@@ -117,23 +122,30 @@ class RNN(_Network):
         self.reset()
 
     def solve(self, qp: QP) -> Solution:
-        x, lam = self._state(qp)
-        span = self.settings["k0"] * self.dt
-        rule = math.ceil(span / self._a_max(qp))
-        nsub = self.settings["substeps"] or rule
+        x, lam, z_box = self._answer(qp)
+        span, rho, given = self.settings["k0"] * self.dt, self.settings["rho"], self.settings["substeps"]
+        if self._fast:
+            nsub, rule = tracking_step(qp.H_blocks, qp.f, qp.columns, qp.values, qp.h,
+                                       qp.row_id, qp.lb, qp.ub, span, rho, given,
+                                       self._state(qp), x, lam, z_box)  # fmt: skip
+        else:
+            gather(*self._state(qp), qp.row_id, x, lam)
+            rule = math.ceil(span / self._a_max(qp))
+            nsub = given or rule
+            self._numpy(qp, x, lam, span / nsub, nsub, 0.0, 1)
         if nsub < rule and not self._warned:
             self._warned = True
-            warnings.warn(
-                f"rnn: substeps = {nsub} is below the stability rule's {rule} at this step "
-                f"(k0 dt / a_max, k0 = {self.settings['k0']:g}, rho = {self.settings['rho']:g}): "
-                "the network may diverge; "
-                "leave substeps at 0 to follow the rule",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-        self._run(qp, x, lam, span / nsub, nsub, 0.0, 1)
-        self._keep(qp, x, lam)
-        return self._solution(qp, x, lam, Status.TRACKING, nsub)
+            warnings.warn(substeps_warning(nsub, rule, self.settings), RuntimeWarning, stacklevel=2)
+        return self._solution(qp, x, lam, z_box, Status.TRACKING, nsub)
+
+
+def substeps_warning(nsub: int, rule: int, settings: dict) -> str:
+    """The warning for a fixed substep count below the stability rule's."""
+    return (
+        f"rnn: substeps = {nsub} is below the stability rule's {rule} at this step "
+        f"(k0 dt / a_max, k0 = {settings['k0']:g}, rho = {settings['rho']:g}): "
+        "the network may diverge; leave substeps at 0 to follow the rule"
+    )
 
 
 @register
@@ -155,17 +167,21 @@ class ConvergedRNN(_Network):
     }
 
     def solve(self, qp: QP) -> Solution:
-        if self.settings["warm_start"]:
-            x, lam = self._state(qp)
+        x, lam, z_box = self._answer(qp)
+        warm, tol = self.settings["warm_start"], self.settings["eps"] or 1e-6
+        its_max, check, rho = self.settings["max_iter"], self.settings["check"], self.settings["rho"]
+        if self._fast:
+            code, its = converged_step(qp.H_blocks, qp.f, qp.columns, qp.values, qp.h,
+                                       qp.row_id, qp.lb, qp.ub, tol, its_max, check, rho, warm,
+                                       self._state(qp), x, lam, z_box)  # fmt: skip
+            return self._solution(qp, x, lam, z_box, CODES[code], its)
+        if warm:
+            gather(*self._state(qp), qp.row_id, x, lam)
         else:
-            x, lam = np.zeros(qp.n), np.zeros(qp.m)
-        tol = self.settings["eps"] or 1e-6
-        its, res = self._run(
-            qp, x, lam, self._a_max(qp), self.settings["max_iter"], tol, self.settings["check"]
-        )
-        finite = bool(np.isfinite(x).all() and np.isfinite(lam).all())
+            x[:], lam[:] = 0.0, 0.0
+        its, res = self._numpy(qp, x, lam, self._a_max(qp), its_max, tol, check)
         status = Status.SOLVED if 0 <= res < tol else Status.MAX_ITER
-        if not finite:
-            status, x, lam = Status.FAILED, np.zeros(qp.n), np.zeros(qp.m)
-        self._keep(qp, x, lam)
-        return self._solution(qp, x, lam, status, its)
+        if not (np.isfinite(x).all() and np.isfinite(lam).all()):
+            status, x[:], lam[:] = Status.FAILED, 0.0, 0.0
+            keep(*self._state(qp), qp.row_id, x, lam)
+        return self._solution(qp, x, lam, z_box, status, its)

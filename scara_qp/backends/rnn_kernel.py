@@ -8,7 +8,12 @@ G is given as its row pieces: cols (m, 4) column indices, vals (m, 4) values; H 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from ..core.jit import njit
+from .base import FAILED, MAX_ITER, SOLVED
 
 try:
     import numba
@@ -79,11 +84,100 @@ def substeps_numpy(Hb, f, G, h, lb, ub, x, lam, a, rho, nsub, tol, check):
     return nsub, res
 
 
-def step_bound(Hb: np.ndarray, cols: np.ndarray, vals: np.ndarray, n: int) -> float:
+@njit
+def step_bound(Hb, cols, vals, n):
     """Upper bound L on the infinity norm of the network's linear part [[H, G^T], [G, 0]]:
-    a substep a <= 1 / (rho L) keeps every mode of the explicit update contracting or neutral."""
-    top = np.abs(Hb).sum(axis=2).reshape(-1)
-    if vals.size:
-        top = top + np.bincount(cols.reshape(-1), np.abs(vals).reshape(-1), minlength=n)
-        return float(max(top.max(), np.abs(vals).sum(axis=1).max()))
-    return float(top.max())
+    a substep a <= 1 / (rho L) keeps every mode of the explicit update contracting or neutral.
+    Hb (N, 2, 2), cols and vals (m, 4) G's row pieces; n = 2N."""
+    column = np.zeros(n)  # sum |G[:, c]| per column c
+    widest = 0.0  # the largest row sum of |G|
+    for r in range(cols.shape[0]):
+        row = 0.0
+        for c in range(4):
+            column[cols[r, c]] += abs(vals[r, c])
+            row += abs(vals[r, c])
+        widest = max(widest, row)
+    top = 0.0
+    for i in range(n):
+        k, a = i // 2, i % 2
+        top = max(top, (abs(Hb[k, a, 0]) + abs(Hb[k, a, 1])) + column[i])
+    return max(top, widest)
+
+
+@njit
+def a_max(Hb, cols, vals, n, rho):
+    """The stability rule's largest substep min(1, 1 / (rho L)) (L: step_bound)."""
+    return min(1.0, 1.0 / max(rho * step_bound(Hb, cols, vals, n), 1e-300))
+
+
+@njit
+def gather(x_state, lam_ids, row_id, x, lam):
+    """The network's state for this step: x (n,) = x_state, lam (m,) = lam_ids[row_id]."""
+    x[:] = x_state
+    for r in range(row_id.shape[0]):
+        lam[r] = lam_ids[row_id[r]]
+
+
+@njit
+def keep(x_state, lam_ids, row_id, x, lam):
+    """Keep (x, lam) as the state, lam by row id; culled rows are provably inactive: 0."""
+    x_state[:] = x
+    lam_ids[:] = 0.0
+    for r in range(row_id.shape[0]):
+        lam_ids[row_id[r]] = lam[r]
+
+
+@njit
+def box_multiplier(Hb, f, cols, vals, lb, ub, x, lam, z_box):
+    """z_box (n,) = y - P_box(y), y = x - (H x + f + G^T lam): the multiplier the network's
+    projection carries (>= 0 only where it clips at the upper bound, <= 0 at the lower)."""
+    n = x.shape[0]
+    rows = np.zeros(n)  # G^T lam
+    for r in range(cols.shape[0]):
+        for c in range(4):
+            rows[cols[r, c]] += vals[r, c] * lam[r]
+    for i in range(n):
+        k, a = i // 2, i % 2
+        y = x[i] - ((Hb[k, a, 0] * x[2 * k] + Hb[k, a, 1] * x[2 * k + 1]) + f[i] + rows[i])
+        z_box[i] = y - min(max(y, lb[i]), ub[i])
+
+
+if HAVE_NUMBA:
+
+    @njit
+    def tracking_step(Hb, f, cols, vals, h, row_id, lb, ub, span, rho, substeps, state, x, lam,
+                      z_box):  # fmt: skip
+        """One control step of the tracking mode (backends.rnn.RNN.solve) from the kept state
+        (x_state (n,), lam by row id (R,)), updated in place; the answer into x (n,), lam (m,),
+        z_box (n,). span = k0 dt; substeps 0: the stability rule. Returns (substeps run, the
+        rule's count)."""
+        x_state, lam_ids = state
+        gather(x_state, lam_ids, row_id, x, lam)
+        rule = math.ceil(span / a_max(Hb, cols, vals, x.shape[0], rho))
+        nsub = substeps if substeps > 0 else rule
+        substeps_compiled(Hb, f, cols, vals, h, lb, ub, x, lam, span / nsub, rho, nsub, 0.0, 1)
+        keep(x_state, lam_ids, row_id, x, lam)
+        box_multiplier(Hb, f, cols, vals, lb, ub, x, lam, z_box)
+        return nsub, rule
+
+    @njit
+    def converged_step(Hb, f, cols, vals, h, row_id, lb, ub, tol, max_iter, check, rho, warm,
+                       state, x, lam, z_box):  # fmt: skip
+        """One solve of the converged mode (backends.rnn.ConvergedRNN.solve): from the kept
+        state if warm, else from zero; iterate until the residual is under tol. The answer into
+        x, lam, z_box as tracking_step. Returns (status code, iterations)."""
+        x_state, lam_ids = state
+        if warm:
+            gather(x_state, lam_ids, row_id, x, lam)
+        else:
+            x[:], lam[:] = 0.0, 0.0
+        a = a_max(Hb, cols, vals, x.shape[0], rho)
+        its, res = substeps_compiled(Hb, f, cols, vals, h, lb, ub, x, lam, a, rho, max_iter,
+                                     tol, check)  # fmt: skip
+        code = SOLVED if 0 <= res < tol else MAX_ITER
+        if not (np.isfinite(x).all() and np.isfinite(lam).all()):
+            code = FAILED
+            x[:], lam[:] = 0.0, 0.0
+        keep(x_state, lam_ids, row_id, x, lam)
+        box_multiplier(Hb, f, cols, vals, lb, ub, x, lam, z_box)
+        return code, its

@@ -8,18 +8,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..backends import Backend, Status, timed_solve
-from ..backends.fallback import relaxed_solve
+from ..backends import Backend, timed_solve
 from ..backends.kkt import residuals, violation_and_active
 from ..backends.reference import reference_solve
-from ..core.jit import njit
-from ..model.clearance import _min_distances, metric_pairs, pair_gaps
+from ..model.clearance import metric_pairs, pair_gaps
 from ..model.problem import QP, Builder
 from ..model.scenario import Scenario
-
-USABLE = (Status.SOLVED, Status.INACCURATE, Status.TRACKING)
-FALLBACKS = ("none", "relaxed", "stop")
-ACTIVE_TOL = 1e-6  # a row counts as active when G x >= h - ACTIVE_TOL
+from . import loop_kernel
+from .step import ACTIVE_TOL, FALLBACKS, USABLE, advance, fallback
 
 
 @dataclass(frozen=True)
@@ -59,6 +55,7 @@ class Trace:
     gap: np.ndarray
     opt_error: np.ndarray
     qps: list[QP] = field(default_factory=list, repr=False)
+    loop: str = "python"
 
     @property
     def n_steps(self) -> int:
@@ -79,6 +76,7 @@ def simulate(
     keep_qps: bool = False,
     progress=None,
     builder: Builder | None = None,
+    compiled: bool | None = None,
 ) -> Trace:
     """Run the closed loop for `steps` (default: the scenario's duration) and return the Trace.
 
@@ -86,7 +84,10 @@ def simulate(
     another solver than the backend's own) for the optimality error. keep_qps: keep every
     step's QP (for dump-qps). progress: a callable called with the number of steps done, every
     100 steps. builder: the QP builder of `scenario` (default Builder(scenario); bench.baselines
-    has another row form).
+    has another row form). compiled: run the loop in one compiled kernel (loop_kernel: the same
+    Trace bit for bit, timings included as stamps inside it) where it can run this backend:
+    daqp, rnn, rnn-converged without reference or keep_qps; False forces this Python loop;
+    None (default) is True unless the environment sets SCARA_QP_LOOP=python.
     """
     sc = scenario
     S = sc.n_steps if steps is None else steps
@@ -103,6 +104,10 @@ def simulate(
     qps: list[QP] = []
     q_log[0] = sc.q0
     backend.start(dt)
+    logs = (q_log, dq_log, ee_log)
+    fast = loop_kernel.wanted(compiled) and not (reference or keep_qps)
+    if fast and loop_kernel.run(sc, backend, builder, logs, rec, progress):
+        return _trace(sc, backend, S, logs, ref_log, rec, qps, "compiled")
     duals, avoid = backend.reports_duals, backend.solver_package
     clock = time.perf_counter_ns
     for k in range(S):
@@ -113,11 +118,11 @@ def simulate(
         x, fb = sol.x, 0
         if not (sol.status in USABLE and _is_command(x, n)):
             x = _NAN
-        logs = (dt, pose.points, pairs, gaps, k, q_log, dq_log, ee_log)
-        ok, d_point, d_link = _advance(x, qp.lb, qp.ub, *logs)
+        step = (dt, pose.points, pairs, gaps, k, *logs)
+        ok, d_point, d_link = advance(x, qp.lb, qp.ub, *step)
         if not ok:
-            x, fb = _fallback(qp, backend)
-            ok, d_point, d_link = _advance(x, qp.lb, qp.ub, *logs)
+            x, fb = fallback(qp, backend)
+            ok, d_point, d_link = advance(x, qp.lb, qp.ub, *step)
         t2 = clock()
         x = dq_log[k]
         rec["min_point_distance"][k] = d_point
@@ -147,16 +152,22 @@ def simulate(
             qps.append(qp)
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1)
-    ref_log[:] = sc.trajectories(np.arange(S) * dt)[0]
+    return _trace(sc, backend, S, logs, ref_log, rec, qps, "python")
+
+
+def _trace(sc, backend, S, logs, ref_log, rec, qps, loop: str) -> Trace:
+    ref_log[:] = sc.trajectories(np.arange(S) * sc.dt)[0]
+    q_log, dq_log, ee_log = logs
     return Trace(
         scenario=sc,
         backend=backend.spec,
-        t=np.arange(S) * dt,
+        t=np.arange(S) * sc.dt,
         q=q_log,
         dq=dq_log,
         ee=ee_log,
         ref=ref_log,
         qps=qps,
+        loop=loop,
         **rec,
     )
 
@@ -174,46 +185,12 @@ _SCALAR_FIELDS = (
 )
 
 
-_NAN = np.full(1, np.nan)  # stands for an unusable answer: _advance rejects it
+_NAN = np.full(1, np.nan)  # stands for an unusable answer: advance rejects it
 
 
 def _is_command(x, n: int) -> bool:
     return isinstance(x, np.ndarray) and x.dtype == np.float64 and x.shape == (n,)
 
 
-@njit
-def _advance(x, lb, ub, dt, P, pairs, gaps, k, q_log, dq_log, ee_log):
-    """Apply x (n,) for step k: dq_log[k] = x clipped to [lb, ub], q_log[k + 1] = q_log[k] +
-    dt dq_log[k] (explicit Euler; none after the last step), ee_log[k] from the critical points
-    P (N, 3, 2). Returns (False, nan, nan) and writes nothing if x is not n finite numbers, else
-    (True, d_min, the minimum link distance) of the robot pairs (sorted by their gaps) at P [m]."""
-    n = lb.shape[0]
-    if x.shape[0] != n:
-        return False, np.nan, np.nan
-    for i in range(n):
-        if not np.isfinite(x[i]):
-            return False, np.nan, np.nan
-    for i in range(n):
-        dq_log[k, i] = min(max(x[i], lb[i]), ub[i])
-    last = k + 1 == q_log.shape[0]
-    for r in range(P.shape[0]):
-        for c in range(2):
-            ee_log[k, r, c] = P[r, 2, c]
-            if not last:
-                q_log[k + 1, r, c] = q_log[k, r, c] + dt * dq_log[k, 2 * r + c]
-    d_point, d_link = _min_distances(P, pairs, gaps)
-    return True, d_point, d_link
-
-
 def _shaped(sol, qp: QP) -> bool:
     return sol.x.shape == (qp.n,) and sol.z.shape == (qp.m,) and sol.z_box.shape == (qp.n,)
-
-
-def _fallback(qp: QP, backend: Backend) -> tuple[np.ndarray, int]:
-    """The command when the backend's answer is not usable, and its FALLBACKS index: the relaxed
-    QP's x, else zero. The failed backend's kept state is reset."""
-    backend.reset()
-    relaxed = relaxed_solve(qp)
-    if relaxed is not None and np.isfinite(relaxed).all():
-        return relaxed, 1
-    return np.zeros(qp.n), 2

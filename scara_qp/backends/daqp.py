@@ -34,13 +34,12 @@ import numpy as np
 
 from ..core.jit import njit
 from ..core.native import call_ppp
-from ..model.problem import QP
+from ..model.problem import QP, components
 from . import daqp_capi
-from .base import CODES, EPS, FAILED, WARM, Backend, Option, Solution, Status, failed
+from .base import CODES, EPS, FAILED, WARM, Backend, Option, Solution, Status
 from .registry import register
 
 DAQP_INF = 1e30  # DAQP treats bounds at or beyond this as absent
-_COLD = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0))  # no warm start
 
 # Every DAQP exit flag (daqp 0.11, api.h DAQP_EXIT_*).
 STATUS = {
@@ -91,17 +90,18 @@ class DAQP(Backend):
             "call DAQP's C function on kept buffers through ctypes (daqp 0.11; same answers, "
             "about 1 us less per call at N = 3); false, or another daqp: daqp.solve",
         ),
+        "groups": Option(
+            bool,
+            True,
+            "solve each group of robots connected by this step's rows as its own QP (the QP "
+            "separates exactly; robots without rows go together); false: one QP",
+        ),
     }
 
     def reset(self) -> None:
         self._kwargs = daqp_settings(self.settings["eps"], self.settings["max_iter"])
         self._api = daqp_capi.load() if self.settings["c_api"] else None
-        self._candidates = -1  # R the buffers were made for
-        self._forget()
-
-    def _forget(self) -> None:
-        """Drop the warm start: the last step's row ids (m,), z (m,) and z_box (n,)."""
-        self._prev = _COLD
+        self._candidates, self._n = -1, -1  # the R and n the buffers were made for
 
     @property
     def path(self) -> str:
@@ -109,73 +109,90 @@ class DAQP(Backend):
         return "c_api" if self._api is not None else "daqp.solve"
 
     def _buffers(self, n: int, R: int) -> None:
-        """Kept inputs for n variables and up to R rows, in one float buffer (one argument of
-        the compiled call, see _split): dense H, f (n,), A storage for N + R rows, bounds for
+        """Kept inputs for up to n variables and R rows, in one float buffer (one argument of
+        the compiled calls, see _split): dense H, f (n,), A storage for N + R rows, bounds for
         n + R constraints, the factors (N, 3) r00, r01, r11, z by candidate row id (R,) kept
-        zero between steps; sense (n + R,); I, the Hessian of the structured form; with c_api
-        one DAQP problem per form. `_views` caches daqp.solve's arguments per (form, m)."""
+        zero between steps; sense (n + R,); the Hessian of the structured form (an identity,
+        flat, of the size last written); with c_api one DAQP problem per form. A group of
+        robots uses the leading part of each. `_state` holds them with the warm start (see
+        solve_compiled)."""
         N = n // 2
-        self._kept = np.zeros(n * n + n + (N + R) * n + 2 * (n + R) + 3 * N + R)
-        self._dense, self._f, self._A, self._bu, self._bl, self._fac, _ = _split(self._kept, N, R)
+        kept = np.zeros(n * n + n + (N + R) * n + 2 * (n + R) + 3 * N + R)
+        dense, self._f, self._A, self._bu, self._bl, _, _ = _split(kept, N, R)
         self._bl[n:] = -DAQP_INF
-        self._eye, self._sense = np.eye(n), np.zeros(n + R, dtype=np.intc)
-        self._views: dict[tuple[bool, int], tuple[np.ndarray, ...]] = {}
-        self._candidates, self._direct = R, {}
-        self._forget()
+        eye, sense = np.zeros(n * n), np.zeros(n + R, dtype=np.intc)
+        self._dense, self._eye, self._sense = dense, eye, sense
+        self._candidates, self._n = R, n
+        forms, address = (IDLE_FORM, IDLE_FORM), 0
         if self._api is not None:
             settings = self._api.settings(self._kwargs)
-            for structured, H, ms in ((True, self._eye, N), (False, self._dense, n)):
-                kept = (H, self._f, self._A, self._bu, self._bl, self._sense)
-                self._direct[structured] = self._api.direct(settings, ms, *kept)
+            rest = (self._f, self._A, self._bu, self._bl, sense)
+            self._problems = tuple(  # the structs point into these: keep them alive
+                self._api.direct(settings, ms, H, *rest) for ms, H in ((N, eye), (n, dense))
+            )
+            forms, address = tuple(p.kernel_arrays() for p in self._problems), self._api.address
+        s = self.settings
+        flags = np.array([0, 0, s["warm_start"], s["structured"], address, s["groups"], 0])
+        prev = np.zeros(R, dtype=np.int64), np.zeros(R), np.zeros(n)
+        self._state = (flags, kept, sense, eye, forms, *prev)
 
-    def _write(self, qp: QP) -> bool:
-        """Write this step's inputs into the kept buffers; whether it is in the structured form."""
-        if self._candidates != qp.n_candidates or self._f.shape[0] != qp.n:
-            self._buffers(qp.n, qp.n_candidates)
-        ids, z, z_box = self._prev if self.settings["warm_start"] else _COLD
-        return _inputs(self.settings["structured"], qp.H_blocks, qp.f, qp.values, qp.columns,
-                       qp.h, qp.row_id, qp.lb, qp.ub, ids, z, z_box, self._kept,
-                       self._sense)  # fmt: skip
+    def _ready(self, n: int, R: int) -> tuple:
+        if self._candidates != R or self._n != n:
+            self._buffers(n, R)
+        return self._state
 
     def prepare(self, qp: QP) -> tuple[bool, tuple[np.ndarray, ...]]:
-        """Whether this step is in the structured form, and daqp.solve's positional arguments
-        (H, f, A, bupper, blower, sense) for qp, written into the kept buffers (valid until the
-        next call) with the warm start in sense."""
-        structured = self._write(qp)
-        return structured, self._arguments(structured, qp.n, qp.m)
+        """The whole QP as one group: whether it is in the structured form, and daqp.solve's
+        positional arguments (H, f, A, bupper, blower, sense) for qp, written into the kept
+        buffers (valid until the next call) with the warm start in sense."""
+        state = self._ready(qp.n, qp.n_candidates)
+        plan = _plan(qp.n // 2, qp.robot_i, qp.robot_j, False)
+        warm = _warm(state)
+        structured, n, m = _group_inputs(0, plan, qp.H_blocks, qp.f, qp.values, qp.columns, qp.h,
+                                         qp.row_id, qp.lb, qp.ub, state, warm)  # fmt: skip
+        _cold(state)
+        return structured, self._arguments(structured, n, m)
 
     def _arguments(self, structured: bool, n: int, m: int) -> tuple[np.ndarray, ...]:
-        key = (structured, m)
-        if key not in self._views:
-            rows = m + (n // 2 if structured else 0)  # general rows: (joint-0 box rows,) barrier
-            H = self._eye if structured else self._dense
-            A, end = self._A[: rows * n].reshape(rows, n), n + m
-            self._views[key] = (H, self._f, A, self._bu[:end], self._bl[:end], self._sense[:end])
-        return self._views[key]
+        """daqp.solve's arguments for a group of n variables and m rows."""
+        rows = m + (n // 2 if structured else 0)  # general rows: (joint-0 box rows,) barrier
+        H = (self._eye if structured else self._dense)[: n * n].reshape(n, n)
+        A, end = self._A[: rows * n].reshape(rows, n), n + m
+        return H, self._f[:n], A, self._bu[:end], self._bl[:end], self._sense[:end]
 
     def solve(self, qp: QP) -> Solution:
         n, m = qp.n, qp.m
-        structured = self._write(qp)
-        if self._api is not None:
-            direct = self._direct[structured]
-            flag, iterations, own = direct.solve(n + m)
-            y, lam = direct.x, direct.lam
-        else:
-            import daqp
-
-            args = self._arguments(structured, n, m)
-            y, _, flag, info = daqp.solve(*args, **self._kwargs)
-            lam, iterations = info["lam"], info["iterations"]
-            own = info["solve_time"] + info["setup_time"]
-        status = STATUS.get(flag, Status.FAILED)
-        if flag < 0:  # (a non-finite x with a success flag is caught by the simulator)
-            self._forget()
-            return failed(qp, status, iterations)
+        state = self._ready(n, qp.n_candidates)
         x, z, z_box = np.empty(n), np.empty(m), np.empty(n)
-        _recover(structured, self._fac, y, lam, x, z, z_box)
-        self._prev = (qp.row_id, z, z_box)
-        return Solution(x, z, z_box, status, iterations, own)
+        args = (qp.H_blocks, qp.f, qp.values, qp.columns, qp.h, qp.row_id, qp.robot_i,
+                qp.robot_j, qp.lb, qp.ub, state, x, z, z_box)  # fmt: skip
+        if self._api is not None:
+            code, iterations, own = solve_compiled(*args)
+        else:
+            code, iterations, own = self._solve_python(*args)
+        return Solution(x, z, z_box, CODES[code], iterations, None if np.isnan(own) else own)
 
+    def _solve_python(self, Hb, f, values, columns, h, row_id, robot_i, robot_j, lb, ub, state,
+                      x, z, z_box):  # fmt: skip
+        """solve_compiled's work with daqp.solve for the DAQP call (c_api=false)."""
+        import daqp
+
+        plan = _plan(f.shape[0] // 2, robot_i, robot_j, self.settings["groups"])
+        warm = _warm(state)
+        overall, iterations, own = 1, 0, 0.0
+        for g in range(plan[0]):
+            structured, ng, mg = _group_inputs(g, plan, Hb, f, values, columns, h, row_id, lb,
+                                               ub, state, warm)  # fmt: skip
+            y, _, flag, info = daqp.solve(*self._arguments(structured, ng, mg), **self._kwargs)
+            iterations += info["iterations"]
+            own += info["solve_time"] + info["setup_time"]
+            if flag < 0:
+                overall = flag
+                break
+            overall = flag if overall == 1 else overall
+            _group_answer(g, plan, structured, state, y, info["lam"], x, z, z_box)
+        _cold(state)
+        return _finish(overall, iterations, own, state, row_id, x, z, z_box)
 
     def compiled(self, n: int, R: int) -> tuple | None:
         """solve_compiled's state for n variables and R candidate rows (kept buffers, both
@@ -183,37 +200,188 @@ class DAQP(Backend):
         if self._api is None:
             return None
         self._buffers(n, R)
-        forms = tuple(self._direct[s].kernel_arrays() for s in (True, False))
-        flags = (0, 0, self.settings["warm_start"], self.settings["structured"], self._api.address)
-        prev = np.zeros(R, dtype=np.int64), np.zeros(R), np.zeros(n)
-        return np.array(flags, dtype=np.int64), self._kept, self._sense, forms, *prev
+        return self._state
+
+
+IDLE_FORM = (
+    np.zeros(0, dtype=np.int32),
+    np.zeros(0),
+    np.zeros(0, dtype=np.int32),
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(0),
+)
 
 
 @njit
-def solve_compiled(Hb, f, values, columns, h, row_id, lb, ub, state, x, z, z_box):
-    """DAQP.solve for compiled code: the same inputs, call and answer as the C API path of
-    DAQP.solve, into x (n,), z (m,), z_box (n,). state is DAQP.compiled's: flags (have a warm
-    start, its rows, warm_start, structured, the address of daqp_quadprog), the kept buffer and
-    sense, both problems' arrays, the warm start by row. Returns (status code, iterations, solver
-    time [s], nan after a failure as failed() gives)."""
-    flags, kept, sense, forms, ids, zs, zbs = state
-    n, m = f.shape[0], h.shape[0]
-    k = flags[1] if flags[0] and flags[2] else 0
-    zb_prev = zbs if flags[0] and flags[2] else zbs[:0]
-    structured = _inputs(flags[3] != 0, Hb, f, values, columns, h, row_id, lb, ub, ids[:k],
-                         zs[:k], zb_prev, kept, sense)  # fmt: skip
-    problem, result, result_ints, y, lam, settings = forms[0 if structured else 1]
-    problem[1] = n + m
-    call_ppp(flags[4], result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
-    flag, iterations = result_ints[daqp_capi.EXITFLAG], result_ints[daqp_capi.ITER]
-    own = result[daqp_capi.SOLVE_TIME] + result[daqp_capi.SETUP_TIME]
+def solve_compiled(Hb, f, values, columns, h, row_id, robot_i, robot_j, lb, ub, state, x, z,
+                   z_box):  # fmt: skip
+    """DAQP.solve in one compiled call through DAQP's C entry: each group of robots (see
+    _plan) written into the kept buffers, solved and mapped back into x (n,), z (m,), z_box
+    (n,). state (DAQP._buffers): flags (have a warm start, its rows, warm_start, structured,
+    the address of daqp_quadprog, groups, the size of the identity in eye), the kept buffer,
+    sense, eye, both problems' arrays (problem and result structs, x, lam, settings), the warm
+    start (row ids (R,), z by those (R,), z_box (n,)). Returns (status code, iterations summed
+    over the groups, solver time [s] summed, nan after a failure)."""
+    flags, forms = state[0], state[4]
+    plan = _plan(f.shape[0] // 2, robot_i, robot_j, flags[5] != 0)
+    warm = _warm(state)
+    overall, iterations, own = 1, 0, 0.0
+    for g in range(plan[0]):
+        structured, ng, mg = _group_inputs(g, plan, Hb, f, values, columns, h, row_id, lb, ub,
+                                           state, warm)  # fmt: skip
+        problem, result, result_ints, y, lam, settings = forms[0 if structured else 1]
+        problem[0], problem[1], problem[2] = ng, ng + mg, ng // 2 if structured else ng
+        call_ppp(flags[4], result.ctypes.data, problem.ctypes.data, settings.ctypes.data)
+        flag = result_ints[daqp_capi.EXITFLAG]
+        iterations += result_ints[daqp_capi.ITER]
+        own += result[daqp_capi.SOLVE_TIME] + result[daqp_capi.SETUP_TIME]
+        if flag < 0:
+            overall = flag
+            break
+        overall = flag if overall == 1 else overall
+        _group_answer(g, plan, structured, state, y, lam, x, z, z_box)
+    _cold(state)
+    return _finish(overall, iterations, own, state, row_id, x, z, z_box)
+
+
+@njit
+def _plan(N, robot_i, robot_j, grouped):
+    """The groups the QP is solved in: (count, robots (N,) by group, each group's start in
+    them (count + 1,), rows (m,) by group, each group's start in them, each robot's place in
+    its group (N,)). grouped: the connected components of the rows (problem.components), the
+    robots without rows all in one group (their QPs are separate anyway); else one group.
+    Robots and rows keep their order within a group."""
+    m = robot_i.shape[0]
+    label = np.zeros(N, dtype=np.int64)
+    count = components(robot_i, robot_j, label) if grouped else 1
+    if count > 1:  # robots without rows: one group, numbered where the first of them is
+        busy = np.zeros(count, dtype=np.bool_)
+        for r in range(m):
+            busy[label[robot_i[r]]] = True
+        new, free, count = np.full(count, -1), -1, 0
+        for i in range(N):
+            g = label[i]
+            if new[g] < 0:
+                if busy[g] or free < 0:
+                    new[g] = count
+                    count += 1
+                    if not busy[g]:
+                        free = new[g]
+                else:
+                    new[g] = free
+            label[i] = new[g]
+    robots, rows, local = np.empty(N, dtype=np.int64), np.empty(m, dtype=np.int64), np.empty(
+        N, dtype=np.int64
+    )
+    start, row_start = np.zeros(count + 1, dtype=np.int64), np.zeros(count + 1, dtype=np.int64)
+    for i in range(N):
+        start[label[i] + 1] += 1
+    for r in range(m):
+        row_start[label[robot_i[r]] + 1] += 1
+    for g in range(count):
+        start[g + 1] += start[g]
+        row_start[g + 1] += row_start[g]
+    fill, row_fill = start[:count].copy(), row_start[:count].copy()
+    for i in range(N):
+        g = label[i]
+        robots[fill[g]], local[i] = i, fill[g] - start[g]
+        fill[g] += 1
+    for r in range(m):
+        g = label[robot_i[r]]
+        rows[row_fill[g]] = r
+        row_fill[g] += 1
+    return count, robots, start, rows, row_start, local
+
+
+@njit
+def _warm(state):
+    """Whether this step starts warm; if so the last step's z spread by row id (undone by
+    _cold)."""
+    flags, kept, ids, zs = state[0], state[1], state[5], state[6]
+    if not (flags[0] and flags[2]):
+        return False
+    z_rows = _split(kept, state[7].shape[0] // 2, ids.shape[0])[6]
+    for r in range(flags[1]):
+        z_rows[ids[r]] = zs[r]
+    return True
+
+
+@njit
+def _cold(state):
+    """Zero the z by row id that _warm spread (it is kept zero between steps)."""
+    flags, kept, ids = state[0], state[1], state[5]
+    if flags[0] and flags[2]:
+        z_rows = _split(kept, state[7].shape[0] // 2, ids.shape[0])[6]
+        for r in range(flags[1]):
+            z_rows[ids[r]] = 0.0
+
+
+@njit
+def _group_inputs(g, plan, Hb, f, values, columns, h, row_id, lb, ub, state, warm):
+    """Write group g's QP (its robots' variables, its rows, in the group's own columns) into the
+    kept buffers with _inputs; returns (structured, its n, its m)."""
+    _, robots, start, rows, row_start, local = plan
+    flags, kept, sense, eye, zbs = state[0], state[1], state[2], state[3], state[7]
+    a, b = start[g], start[g + 1]
+    N, m = b - a, row_start[g + 1] - row_start[g]
+    n = 2 * N
+    Hg, fg, lbg, ubg, zbg = np.empty((N, 2, 2)), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for k in range(N):
+        i = robots[a + k]
+        Hg[k] = Hb[i]
+        for c in range(2):
+            fg[2 * k + c], lbg[2 * k + c], ubg[2 * k + c] = f[2 * i + c], lb[2 * i + c], ub[2 * i + c]
+            zbg[2 * k + c] = zbs[2 * i + c]
+    vg, cg, hg, idg = np.empty((m, 4)), np.empty((m, 4), dtype=np.int64), np.empty(m), np.empty(
+        m, dtype=np.int64
+    )
+    for k in range(m):
+        r = rows[row_start[g] + k]
+        hg[k], idg[k] = h[r], row_id[r]
+        for c in range(4):
+            col = columns[r, c]
+            vg[k, c], cg[k, c] = values[r, c], 2 * local[col // 2] + col % 2
+    structured = _inputs(flags[3] != 0, Hg, fg, vg, cg, hg, idg, lbg, ubg, warm, zbg, kept, sense,
+                         zbs.shape[0] // 2)  # fmt: skip
+    if structured and flags[6] != n:  # the identity of this size
+        for i in range(flags[6]):
+            eye[i * flags[6] + i] = 0.0
+        for i in range(n):
+            eye[i * n + i] = 1.0
+        flags[6] = n
+    return structured, n, m
+
+
+@njit
+def _group_answer(g, plan, structured, state, y, lam, x, z, z_box):
+    """Group g's answer from DAQP's y and lam, mapped back (_recover) into x, z, z_box."""
+    _, robots, start, rows, row_start, _ = plan
+    kept, ids, zbs = state[1], state[5], state[7]
+    a, N, m0 = start[g], start[g + 1] - start[g], row_start[g]
+    n, m = 2 * N, row_start[g + 1] - m0
+    fac = _split(kept, zbs.shape[0] // 2, ids.shape[0])[5][:N]
+    xg, zg, zbg = np.empty(n), np.empty(m), np.empty(n)
+    _recover(structured, fac, y[:n], lam[: n + m], xg, zg, zbg)
+    for k in range(N):
+        i = robots[a + k]
+        for c in range(2):
+            x[2 * i + c], z_box[2 * i + c] = xg[2 * k + c], zbg[2 * k + c]
+    for k in range(m):
+        z[rows[m0 + k]] = zg[k]
+
+
+@njit
+def _finish(flag, iterations, own, state, row_id, x, z, z_box):
+    """(status code, iterations, solver time) of the step's worst exit flag; a failure (flag <
+    0) drops the warm start and leaves zeros (what failed() gives), a success keeps it."""
+    flags, ids, zs, zbs = state[0], state[5], state[6], state[7]
     code = FLAG_CODES[flag + 8] if -8 <= flag <= 2 else FAILED
     if flag < 0:
         flags[0] = 0
         x[:], z[:], z_box[:] = 0.0, 0.0, 0.0
         return code, iterations, np.nan
-    fac = _split(kept, n // 2, sense.shape[0] - n)[5]
-    _recover(structured, fac, y, lam, x, z, z_box)
+    m = row_id.shape[0]
     flags[0], flags[1] = 1, m
     ids[:m], zs[:m], zbs[:] = row_id, z, z_box
     return code, iterations, own
@@ -235,28 +403,29 @@ def _factor(Hb, fac):
 
 @njit
 def _split(kept, N, R):
-    """The views of the kept buffer: dense H (n, n), f (n,), A ((N + R) n,), bupper and blower
-    (n + R,), factors (N, 3), z by row id (R,)."""
+    """The views of the kept buffer: dense H (n n,), f (n,), A ((N + R) n,), bupper and blower
+    (n + R,), factors (N, 3), z by row id (R,). A group of robots uses their leading parts."""
     n = 2 * N
     sizes = (n * n, n, (N + R) * n, n + R, n + R, 3 * N, R)
     ends = np.cumsum(np.array(sizes))
-    H, f, A = kept[: ends[0]].reshape(n, n), kept[ends[0] : ends[1]], kept[ends[1] : ends[2]]
+    H, f, A = kept[: ends[0]], kept[ends[0] : ends[1]], kept[ends[1] : ends[2]]
     bu, bl = kept[ends[2] : ends[3]], kept[ends[3] : ends[4]]
     return H, f, A, bu, bl, kept[ends[4] : ends[5]].reshape(N, 3), kept[ends[5] : ends[6]]
 
 
 @njit
-def _inputs(structured, Hb, f_in, values, columns, h, row_id, lb, ub, ids, z, z_box, kept,
-            sense):  # fmt: skip
-    """Write DAQP's inputs for this step into the kept buffer (see _split; A flat, row-major
-    (rows, n); bounds and sense over all constraints, simple bounds first), structured if asked
-    and every block is positive definite, else dense (see the module docstring); returns which.
-    sense is the working set the previous step's multipliers imply (what daqp.solve's
-    dual_start does: active where |lam| > 1e-12, lower if negative), rows mapped by id; a new
-    row starts inactive."""
+def _inputs(structured, Hb, f_in, values, columns, h, row_id, lb, ub, warm, z_box, kept, sense,
+            N_all):  # fmt: skip
+    """Write DAQP's inputs for a QP of N = Hb.shape[0] robots (a group, or all N_all) into the
+    leading parts of the kept buffer's views (see _split; A flat, row-major (rows, n); bounds and
+    sense over all constraints, simple bounds first), structured if asked and every block is
+    positive definite, else dense (see the module docstring); returns which. If warm, sense is
+    the working set the previous step's multipliers imply (what daqp.solve's dual_start does:
+    active where |lam| > 1e-12, lower if negative): z_box (n,) of these variables, the rows' by
+    id as _warm spread them; a new row starts inactive."""
     N, m = Hb.shape[0], h.shape[0]
     n = 2 * N
-    H, f, A, bu, bl, fac, z_rows = _split(kept, N, sense.shape[0] - n)
+    H, f, A, bu, bl, fac, z_rows = _split(kept, N_all, sense.shape[0] - 2 * N_all)
     structured = structured and _factor(Hb, fac)
     rows = m + (N if structured else 0)
     A[: rows * n] = 0.0
@@ -276,30 +445,26 @@ def _inputs(structured, Hb, f_in, values, columns, h, row_id, lb, ub, ids, z, z_
                 r00, r01, r11 = fac[k, 0], fac[k, 1], fac[k, 2]
                 A[row + N + k] += a0 / r00
                 A[row + k] += (a1 - a0 * r01 / r00) / r11
-    else:  # dense H, the box as n simple bounds, the rows as they are
-        f[:] = f_in
-        H[:, :] = 0.0
+    else:  # dense H (flat, n x n), the box as n simple bounds, the rows as they are
+        f[:n] = f_in
+        H[: n * n] = 0.0
         for i in range(N):
             for a in range(2):
                 for b in range(2):
-                    H[2 * i + a, 2 * i + b] = Hb[i, a, b]
+                    H[(2 * i + a) * n + 2 * i + b] = Hb[i, a, b]
         bu[:n], bl[:n] = ub, lb
         for r in range(m):
             for c in range(4):
                 A[r * n + columns[r, c]] = values[r, c]
-    bu[n : n + m] = h
+    bu[n : n + m], bl[n : n + m] = h, -DAQP_INF
     sense[: n + m] = 0
-    if z_box.shape[0] == 0:
+    if not warm:
         return structured
     for i in range(N):  # the box: (structured) simple bound on joint 1, row for joint 0
         first, second = (N + i, i) if structured else (2 * i, 2 * i + 1)
         sense[first], sense[second] = _active(z_box[2 * i]), _active(z_box[2 * i + 1])
-    for r in range(ids.shape[0]):
-        z_rows[ids[r]] = z[r]
     for r in range(m):
         sense[n + r] = _active(z_rows[row_id[r]])
-    for r in range(ids.shape[0]):
-        z_rows[ids[r]] = 0.0
     return structured
 
 

@@ -95,6 +95,16 @@ class QP:
         return self.values[:, 2:]
 
     @cached_property
+    def groups(self) -> np.ndarray:
+        """(N,) each robot's group: the connected components of the graph whose edges are this
+        step's rows (robot_i, robot_j), numbered 0, 1, ... in the order of their first robot.
+        Robots of different groups share no row (H is block diagonal), so the QP separates
+        exactly into one QP per group."""
+        label = np.empty(self.n // 2, dtype=np.int64)
+        components(self.robot_i, self.robot_j, label)
+        return label
+
+    @cached_property
     def H(self) -> np.ndarray:
         """Dense H (n, n)."""
         H = np.zeros((self.n, self.n))
@@ -298,6 +308,36 @@ def _pack(P, J, H, f, rows_f, rows_i, m):
     ints[: 4 * m] = cols[:m].ravel()
     ints[4 * m :] = meta[:, :m].ravel()
     return F, ints, m
+
+
+@njit
+def components(robot_i, robot_j, label):
+    """Fill label (N,) with the connected component of each robot in the graph whose edges are
+    the rows (robot_i[r], robot_j[r]), numbered in the order of their first robot (union-find
+    with path halving); returns the number of components."""
+    N = label.shape[0]
+    parent = np.arange(N)
+    for r in range(robot_i.shape[0]):
+        a, b = robot_i[r], robot_j[r]
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        while parent[b] != b:
+            parent[b] = parent[parent[b]]
+            b = parent[b]
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    count = 0
+    for i in range(N):
+        root = i
+        while parent[root] != root:
+            root = parent[root]
+        if root == i:
+            label[i] = count
+            count += 1
+        else:
+            label[i] = label[root]
+    return count
 
 
 @njit

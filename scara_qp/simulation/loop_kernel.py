@@ -27,7 +27,7 @@ import numpy as np
 
 from ..backends import Backend
 from ..backends.base import CODES, INACCURATE, SOLVED, TRACKING
-from ..backends.daqp import DAQP, solve_compiled
+from ..backends.daqp import DAQP, IDLE_FORM, solve_compiled
 from ..backends.kkt import _residuals, _violation
 from ..backends.rnn import RNN, ConvergedRNN, substeps_warning
 from ..core.jit import HAVE_NUMBA, njit
@@ -108,10 +108,9 @@ _IDLE_NETWORK = (np.zeros(0), np.zeros(0))
 
 def _idle_daqp() -> tuple:
     """A DAQP state of the types DAQP.compiled gives, never used (network kinds)."""
-    i32, f64 = np.zeros(0, dtype=np.int32), np.zeros(0)
-    form = (i32, f64, i32, f64, f64, f64)
-    ids = np.zeros(0, dtype=np.int64)
-    return np.zeros(5, dtype=np.int64), f64, i32.astype(np.intc), (form, form), ids, f64, f64
+    f64, ids = np.zeros(0), np.zeros(0, dtype=np.int64)
+    sense, forms = np.zeros(0, dtype=np.intc), (IDLE_FORM, IDLE_FORM)
+    return np.zeros(7, dtype=np.int64), f64, sense, f64, forms, ids, f64, f64
 
 
 def wanted(compiled: bool | None) -> bool:
@@ -183,6 +182,7 @@ def _steps(k, end, pending, build, solver, logs, rec_f, rec_i, clock, stamp):
         m = _rows(code, P, J, pairs, feat, limits, out)
         t1 = now_ns(clock, stamp)
         vals, h, cols, row_id = rows_f[:m, :4], rows_f[:m, 4], rows_i[:m, :4], rows_i[:m, 8]
+        robot_i, robot_j = rows_i[:m, 4], rows_i[:m, 5]
         zm = z[:m]
         if pending > 0:  # step k's fallback command, found in Python
             ok, d_point, d_link = advance(command, lb, ub, dt, P, mpairs, gaps, k, q_log, dq_log,
@@ -191,8 +191,8 @@ def _steps(k, end, pending, build, solver, logs, rec_f, rec_i, clock, stamp):
         else:
             rec_i[START, k], rec_i[0, k] = t0, t1 - t0
             if kind == 0:
-                status, its, own = solve_compiled(H, f, vals, cols, h, row_id, lb, ub, daqp, x, zm,
-                                                  z_box)  # fmt: skip
+                status, its, own = solve_compiled(H, f, vals, cols, h, row_id, robot_i, robot_j,
+                                                  lb, ub, daqp, x, zm, z_box)  # fmt: skip
             elif kind == 1:
                 its, rule = tracking_step(H, f, cols, vals, h, row_id, lb, ub, fl[0], fl[1], it[0],
                                           network, x, zm, z_box)  # fmt: skip

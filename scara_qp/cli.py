@@ -260,6 +260,13 @@ def cmd_animate(args: argparse.Namespace) -> int:
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="scara-qp", description=__doc__)
     top.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    top.add_argument(
+        "--python-loop",
+        action="store_true",
+        help="run every closed loop in Python, also for the backends the compiled loop runs "
+        "(daqp, rnn, rnn-converged): the same results, the Python loop's timings "
+        "(sets SCARA_QP_LOOP=python, which the sweep's worker processes inherit)",
+    )
     sub = top.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="simulate one scenario with one backend")
     _scenario_args(p)
@@ -330,6 +337,10 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    if args.python_loop:
+        from .loop_kernel import LOOP_ENV
+
+        os.environ[LOOP_ENV] = "python"
     try:
         return args.func(args)
     except ScaraQPError as e:

@@ -455,7 +455,8 @@ def test_quadprog_status_map() -> None:
 
 
 def test_options() -> None:
-    assert set(REGISTRY["daqp"].options) == {"eps", "warm_start", "max_iter", "structured", "c_api"}
+    daqp = {"eps", "warm_start", "max_iter", "structured", "c_api", "groups"}
+    assert set(REGISTRY["daqp"].options) == daqp
     assert set(REGISTRY["quadprog"].options) == set()
     assert set(REGISTRY["piqp"].options) == {"eps", "sparse", "max_iter"}
     assert set(REGISTRY["qpsolvers-naive"].options) == {"solver"}

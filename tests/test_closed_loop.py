@@ -96,7 +96,7 @@ def test_advance_applies_clipped_command_and_records() -> None:
     row, the end effectors, the two distances; nothing written for a non-finite or mis-sized x,
     no row past the last."""
     from scara_qp.model.clearance import metric_pairs, min_distances, pair_gaps
-    from scara_qp.simulation.simulate import _advance
+    from scara_qp.simulation.step import advance
 
     sc = scenario.load("paper-encounter")
     pose, pairs = sc.arms.forward(sc.q0), metric_pairs(sc.arms)
@@ -106,7 +106,7 @@ def test_advance_applies_clipped_command_and_records() -> None:
     assert (np.abs(x) > ub).any()
     logs = [np.zeros((S, *sc.q0.shape)), np.zeros((S, n)), np.zeros((S, *sc.q0.shape))]
     logs[0][1] = sc.q0
-    ok, d_point, d_link = _advance(x, lb, ub, sc.dt, pose.points, *pairs, 1, *logs)
+    ok, d_point, d_link = advance(x, lb, ub, sc.dt, pose.points, *pairs, 1, *logs)
     clipped = np.clip(x, lb, ub)
     assert ok and np.array_equal(logs[1][1], clipped)
     np.testing.assert_array_equal(logs[0][2], sc.q0 + sc.dt * clipped.reshape(-1, 2))
@@ -115,7 +115,7 @@ def test_advance_applies_clipped_command_and_records() -> None:
     assert (d_point, d_link) == expected
     before = [a.copy() for a in logs]
     for bad in (np.where(np.arange(n) == 2, np.nan, x), np.full(n, np.inf), x[:-1]):
-        assert _advance(bad, lb, ub, sc.dt, pose.points, *pairs, 0, *logs)[0] is False
+        assert advance(bad, lb, ub, sc.dt, pose.points, *pairs, 0, *logs)[0] is False
     assert all(np.array_equal(a, b) for a, b in zip(logs, before, strict=True))
-    ok, *_ = _advance(x, lb, ub, sc.dt, pose.points, *pairs, S - 1, *logs)  # the last step
+    ok, *_ = advance(x, lb, ub, sc.dt, pose.points, *pairs, S - 1, *logs)  # the last step
     assert ok and np.array_equal(logs[0], before[0])

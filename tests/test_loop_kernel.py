@@ -136,3 +136,18 @@ def test_progress_and_warning_as_in_python() -> None:
         assert trace.loop == ("compiled" if compiled else "python")
     assert seen[True] == seen[False] == [100, 200]
     assert len(said[True]) == 1 and said[True] == said[False]
+
+
+def test_cli_python_loop(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
+    """scara-qp --python-loop runs the Python loop (summary.json says which loop ran)."""
+    import json
+
+    from scara_qp.cli import main
+
+    monkeypatch.delenv(LOOP_ENV, raising=False)
+    for flags, loop in (([], "compiled"), (["--python-loop"], "python")):
+        out = tmp_path / loop
+        argv = [*flags, "run", "paper-free", "--backend", "daqp", "--set", "duration=0.02"]
+        assert main([*argv, "--out", str(out)]) == 0
+        assert json.loads((out / "summary.json").read_text())["loop"] == loop
+    monkeypatch.delenv(LOOP_ENV, raising=False)

@@ -123,11 +123,13 @@ def steps_csv(trace: Trace) -> str:
 
 
 def summary(trace: Trace) -> dict[str, Any]:
-    """summary.json's content: scenario, backend, versions, headline metrics."""
+    """summary.json's content: scenario, backend, the loop that ran it (compiled or python),
+    versions, headline metrics."""
     return {
         "scenario": trace.scenario.raw,
         "backend": trace.backend,
         "model": trace.scenario.model,
+        "loop": trace.loop,
         "versions": versions(),
         "metrics": summarize(trace),
         "per_robot": per_robot_tracking(trace),

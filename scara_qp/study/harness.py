@@ -38,7 +38,7 @@ from .sweep import KEY_FIELDS, Sweep, Task, digest, run_file, run_key
 KEY_COLUMNS = ["group", *KEY_FIELDS]
 PROVENANCE = ["version", "commit", "code"]
 TEXT_COLUMNS = ["group", "scenario", "variant", "model", "backend", "profile", "digest", "error"]
-TEXT_COLUMNS += PROVENANCE + ["population"]
+TEXT_COLUMNS += PROVENANCE + ["population", "loop"]
 EMPTY_OK = ["variant", "population", "error"]  # text columns where '' is a value
 WRITE_SHARE = 0.05  # summary.csv is rewritten after a row unless that would pass this share
 THROTTLE_FROM = 0.02  # [s] ... of the wall time, once one write takes longer than this
@@ -101,6 +101,7 @@ def execute(
         "success_rate": float(ok.mean()),
         "solve_us_sgm": shifted_geomean(trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US),
         "eps_applied": "eps" in backend.options,
+        "loop": trace.loop,  # compiled or python: the timings' meaning differs
     }
     if keep_dir is not None and not task.population:  # population runs: their rows suffice
         save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))

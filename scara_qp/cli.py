@@ -338,7 +338,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.python_loop:
-        from .loop_kernel import LOOP_ENV
+        from .simulation.loop_kernel import LOOP_ENV
 
         os.environ[LOOP_ENV] = "python"
     try:

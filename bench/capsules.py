@@ -5,7 +5,8 @@ robot pair, bench.baselines.LinkPairBuilder, the same compiled kernels but the r
 Both run the same closed loop (simulate, cull on, STEPS steps) in alternating rounds; the step
 time is simulate's own step_ns after WARMUP steps, pooled over the rounds. The two loops follow
 slightly different paths (different rows bind), so their QPs are not the same ones: the ratio is
-of the whole step as a user of each model sees it. `python -m bench.capsules` runs this alone
+of the whole step as a user of each model sees it. Both run the Python loop (the compiled loop
+runs the package's Builder only). `python -m bench.capsules` runs this alone
 and prints its section of speed.md (bench.report.capsules_report).
 """
 
@@ -28,15 +29,15 @@ STEPS, WARMUP, ROUNDS = 1000, 50, 3
 FORMS = {"point_to_link": Builder, "link_pairs": LinkPairBuilder}
 
 
-def capsules_target(rounds: int = ROUNDS, steps: int = STEPS, warmup: int = WARMUP) -> dict:
+def capsules_study(rounds: int = ROUNDS, steps: int = STEPS, warmup: int = WARMUP) -> dict:
     sc = load(SCENARIO, (f"duration={steps * 0.001:g}", 'safety.model="capsules"'))
     for cls in FORMS.values():  # compile caches, imports
-        simulate(sc, make_backend("daqp"), steps=20, builder=cls(sc))
+        simulate(sc, make_backend("daqp"), steps=20, builder=cls(sc), compiled=False)
     keep = slice(warmup, None)
     got: dict[str, dict[str, list]] = {k: {} for k in FORMS}
     for _ in range(rounds):
         for key, cls in FORMS.items():
-            tr = simulate(sc, make_backend("daqp"), builder=cls(sc))
+            tr = simulate(sc, make_backend("daqp"), builder=cls(sc), compiled=False)
             for name, v in (
                 ("step", tr.step_ns[keep]),
                 ("build", tr.build_ns[keep]),
@@ -83,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     from .report import capsules_report
 
-    print("\n".join(capsules_report(capsules_target(args.rounds, args.steps), {})))
+    print("\n".join(capsules_report(capsules_study(args.rounds, args.steps), {})))
     return 0
 
 

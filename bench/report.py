@@ -1,5 +1,5 @@
-"""speed.md from the results of bench.speed (a dict as in speed.json): one section per target
-with the measured numbers, pass/fail against TARGETS, where the time goes, and a summary."""
+"""speed.md from the results of bench.speed (a dict as in speed.json): one section per study
+with the measured numbers, pass/fail against BUDGETS, where the time goes, and a summary."""
 
 from __future__ import annotations
 
@@ -9,11 +9,12 @@ import numpy as np
 import pandas as pd
 
 from . import scaling
-from .targets import TARGETS
+from .study import BUDGETS
 
 
-def verdict(ok: bool) -> str:
-    return "PASS" if ok else "FAIL"
+def met(ok: bool) -> str:
+    """A budget's outcome, as speed.md words it."""
+    return "met" if ok else "missed"
 
 
 def fmt(v, digits: int = 3) -> str:
@@ -47,7 +48,7 @@ def report(res: dict) -> tuple[str, dict]:
         f"average at start {load}, at end {load_end}.",
         "",
         "All numbers come from this one run on this one machine: times are wall-clock medians "
-        "(p95 where given) with whatever else ran on it, and the targets are ratios between "
+        "(p95 where given) with whatever else ran on it, and the budgets are ratios between "
         "paths measured in the same run. A load average near the core count means other work "
         "shared the cores (absolute times inflated). Another machine gives other numbers.",
         "",
@@ -62,8 +63,10 @@ def report(res: dict) -> tuple[str, dict]:
         lines += scaling_report(res["scaling"], checks)
     if "capsules" in res:
         lines += capsules_report(res["capsules"], checks)
-    lines += ["## Summary", "", "| target | result |", "|---|---|"]
-    lines += [f"| {k} | {verdict(v)} |" for k, v in checks.items()]
+    if "loop" in res:
+        lines += loop_report(res["loop"], checks)
+    lines += ["## Budgets", "", "| budget | measured against it |", "|---|---|"]
+    lines += [f"| {k} | {met(v)} |" for k, v in checks.items()]
     lines.append("")
     return "\n".join(lines), {k: bool(v) for k, v in checks.items()}
 
@@ -73,11 +76,11 @@ def step_report(s: dict, checks: dict) -> list[str]:
     c_step, c_build, c_stretch = (
         "1. step vs naive >= 10x",
         "1. builder vs loop builder >= 10x (N = 3)",
-        "1. stretch: step <= 4x DAQP's own solve of the 24-row QP (API call)",
+        "1. step <= 4x DAQP's own solve of the 24-row QP (API call)",
     )
-    checks[c_step] = s["ratio_naive_over_package"] >= TARGETS["step_vs_naive"]
-    checks[c_build] = b["N=3"]["ratio_loop_over_builder"] >= TARGETS["builder_vs_loop"]
-    checks[c_stretch] = stretch["ratio_step_over_api_full_cold"] <= TARGETS["step_vs_daqp_own"]
+    checks[c_step] = s["ratio_naive_over_package"] >= BUDGETS["step_vs_naive"]
+    checks[c_build] = b["N=3"]["ratio_loop_over_builder"] >= BUDGETS["builder_vs_loop"]
+    checks[c_stretch] = stretch["ratio_step_over_api_full_cold"] <= BUDGETS["step_vs_daqp_own"]
     lines = [
         "## 1. Whole closed-loop step at N = 3 (paper-encounter, daqp) vs the naive path",
         "",
@@ -101,8 +104,8 @@ def step_report(s: dict, checks: dict) -> list[str]:
         "",
         f"- ratio naive / package: **{s['ratio_naive_over_package']:.1f}x** "
         f"(worst round {s['ratio_naive_over_package_round_min']:.1f}x; against the package "
-        f"with every row: {s['ratio_naive_over_package_cull_off']:.1f}x); target >= 10x: "
-        f"**{verdict(checks[c_step])}**.",
+        f"with every row: {s['ratio_naive_over_package_cull_off']:.1f}x); budget >= 10x: "
+        f"**{met(checks[c_step])}**.",
         f"- same closed loop: max |q_naive - q_package| = {s['trajectory_max_abs_diff_q']:.2g} "
         f"rad, max |dq| difference {s['trajectory_max_abs_diff_dq']:.2g} rad/s.",
         f"- package step (medians of simulate's own timers): build {br['build']:.1f} us, solve "
@@ -130,18 +133,18 @@ def step_report(s: dict, checks: dict) -> list[str]:
         )
     lines += [
         "",
-        f"Builder target (N = 3) >= 10x: **{verdict(checks[c_build])}**.",
+        f"Builder budget (N = 3) >= 10x: **{met(checks[c_build])}**.",
         "",
-        f"Stretch (step within 4x of DAQP's own solve time of that QP; the issue's anchor is "
+        f"Budget: step within 4x of DAQP's own solve time of that QP (the issue's anchor is "
         f"DAQP's API at about 6 us on the {stretch['rows']}-row QP): one daqp.solve call on the "
         f"full {stretch['rows']}-row QP, cold, takes {stretch['daqp_api_us_full_cold']:.2f} us "
         f"wall here (step / that = {stretch['ratio_step_over_api_full_cold']:.1f}x): "
-        f"**{verdict(checks[c_stretch])}**. DAQP's internal timer, which leaves the Python "
+        f"**{met(checks[c_stretch])}**. DAQP's internal timer, which leaves the Python "
         f"call out, reports {stretch['daqp_own_us_full_cold']:.2f} us on that QP (step / that "
         f"= {stretch['ratio_step_over_own_full_cold']:.1f}x) and "
         f"{stretch['daqp_own_us_culled']:.2f} us on the package's culled QPs, warm (step / "
-        f"that = {stretch['ratio_step_over_own_culled']:.0f}x): against those the stretch is "
-        "out of reach of any Python loop.",
+        f"that = {stretch['ratio_step_over_own_culled']:.0f}x): the compiled loop against "
+        "those is section 6.",
         "",
     ]
     return lines
@@ -221,10 +224,10 @@ def rnn_report(r: dict, checks: dict) -> list[str]:
         "3. rnn per-step output <= 1e-10",
         "3. rnn trajectory <= 1e-6",
     )
-    checks[c_step] = r["ratio_step"] >= TARGETS["rnn_compiled_vs_numpy"]
+    checks[c_step] = r["ratio_step"] >= BUDGETS["rnn_compiled_vs_numpy"]
     out_diff = r.get("per_step_output_max_abs_diff")
-    checks[c_out] = out_diff is not None and out_diff <= TARGETS["rnn_output"]
-    checks[c_traj] = r["trajectory_max_abs_diff_q"] <= TARGETS["rnn_trajectory"]
+    checks[c_out] = out_diff is not None and out_diff <= BUDGETS["rnn_output"]
+    checks[c_traj] = r["trajectory_max_abs_diff_q"] <= BUDGETS["rnn_trajectory"]
     kernel = r.get("kernel_us", {})
     lines = [
         "## 3. rnn: compiled kernel vs the numpy substep loop",
@@ -241,20 +244,20 @@ def rnn_report(r: dict, checks: dict) -> list[str]:
         f"| kernel alone | {fmt(kernel.get('compiled'))} | {fmt(kernel.get('numpy'))} | "
         f"{fmt(r.get('ratio_kernel'))}{'x' if r.get('ratio_kernel') else ''} |",
         "",
-        f"- per-step ratio >= 20x: **{verdict(checks[c_step])}**",
+        f"- per-step ratio >= 20x: **{met(checks[c_step])}**",
     ]
     if out_diff is None:
-        lines.append(f"- same per-step output: {r.get('kernels_error')}: **{verdict(False)}**")
+        lines.append(f"- same per-step output: {r.get('kernels_error')}: **{met(False)}**")
     else:
         lines.append(
             f"- same per-step output from the same state ({r['per_step_steps_compared']} steps, "
             f"x and lambda): max abs difference {out_diff:.2g} <= 1e-10: "
-            f"**{verdict(checks[c_out])}** (the state replayed here matches the backend's own "
+            f"**{met(checks[c_out])}** (the state replayed here matches the backend's own "
             f"output to {r['reconstruction_vs_backend_max_abs_diff']:.2g})"
         )
     lines += [
         f"- same closed-loop trajectory: max |q_compiled - q_numpy| = "
-        f"{r['trajectory_max_abs_diff_q']:.2g} rad <= 1e-6: **{verdict(checks[c_traj])}**",
+        f"{r['trajectory_max_abs_diff_q']:.2g} rad <= 1e-6: **{met(checks[c_traj])}**",
         "",
     ]
     return lines
@@ -314,7 +317,7 @@ def scaling_report(sres: dict, checks: dict) -> list[str]:
         ]
     lines += winners_report(sres["winners"], sl)
     table["ratio"] = table["solve_us_median"] / table["solver_us_median"]
-    over = table[table["ratio"] > TARGETS["wall_over_own"]]
+    over = table[table["ratio"] > BUDGETS["wall_over_own"]]
     if len(over):
         cells = []
         for spec, g in over.groupby("backend", sort=False):
@@ -331,7 +334,7 @@ def scaling_report(sres: dict, checks: dict) -> list[str]:
             "",
         ]
     lines += [
-        "Targets: the whole step with the fastest backend under 2 ms at N = 64, and step time "
+        "Budgets: the whole step with the fastest backend under 2 ms at N = 64, and step time "
         "growing close to linearly in N. The slope is that of the fastest backend at each N "
         "(N >= 16: the step time one gets by picking the best backend for the size); the "
         "slope of the backend fastest at N = 64 alone is given beside it, and the same for "
@@ -343,16 +346,16 @@ def scaling_report(sres: dict, checks: dict) -> list[str]:
             w = h[key]
             if key == "exact" and w["envelope"] == h["all"]["envelope"]:
                 continue  # the fastest are exact at every N: their checks are above
-            ok_t = w["step_us"] is not None and w["step_us"] < TARGETS["n64_step_ms"] * 1e3
+            ok_t = w["step_us"] is not None and w["step_us"] < BUDGETS["n64_step_ms"] * 1e3
             env = w.get("envelope_slope")
-            ok_s = env is not None and math.isfinite(env) and env < TARGETS["slope"]
+            ok_s = env is not None and math.isfinite(env) and env < BUDGETS["slope"]
             checks[f"4. {h['family']}-64 {what} < 2 ms ({w['backend']})"] = ok_t
             checks[f"4. {h['family']}-N slope of the {what} at each N < 1.3"] = ok_s
-            alone = w["slope"] is not None and w["slope"] < TARGETS["slope"]
+            alone = w["slope"] is not None and w["slope"] < BUDGETS["slope"]
             lines.append(
                 f"- {h['family']}-64: {what} {w['backend']} {fmt(w['step_us'])} us (< 2000 us: "
-                f"**{verdict(ok_t)}**). Slope 16-128 of the {what} at each N ({w['envelope']}): "
-                f"{fmt(env)} (< 1.3: **{verdict(ok_s)}**); of {w['backend']} alone "
+                f"**{met(ok_t)}**). Slope 16-128 of the {what} at each N ({w['envelope']}): "
+                f"{fmt(env)} (< 1.3: **{met(ok_s)}**); of {w['backend']} alone "
                 f"{fmt(w['slope'])} ({'under' if alone else 'over'} 1.3)."
             )
             if not alone:
@@ -367,7 +370,7 @@ def scaling_report(sres: dict, checks: dict) -> list[str]:
 
 def capsules_report(c: dict, checks: dict) -> list[str]:
     check = f"5. capsules step at {c['name']}, point-to-link rows <= 2x one row per link pair"
-    checks[check] = c["ratio_step"] <= TARGETS["capsules_vs_link_pairs"]
+    checks[check] = c["ratio_step"] <= BUDGETS["capsules_vs_link_pairs"]
     lines = [
         f"## 5. Capsules at {c['name']} (daqp): point-to-link rows vs one row per link pair",
         "",
@@ -392,7 +395,7 @@ def capsules_report(c: dict, checks: dict) -> list[str]:
     lines += [
         "",
         f"- ratio point-to-link / link pairs: **{c['ratio_step']:.2f}x** (worst round "
-        f"{c['ratio_step_round_max']:.2f}x); target <= 2x: **{verdict(checks[check])}**.",
+        f"{c['ratio_step_round_max']:.2f}x); budget <= 2x: **{met(checks[check])}**.",
         "",
     ]
     return lines
@@ -462,3 +465,105 @@ def winners_report(winners: dict, slopes: dict) -> list[str]:
         lines.append(text)
     lines.append("")
     return lines
+
+
+def loop_report(r: dict, checks: dict) -> list[str]:
+    """Section 6: the compiled loop against the Python loop, groups against one QP."""
+    loop = r["compiled_vs_python"]
+    lines = [
+        "## 6. The compiled closed loop and DAQP's groups",
+        "",
+        "DAQP's whole step (simulate's step_ns: build, solve, Euler, distances) in the compiled "
+        "loop (simulation.loop_kernel, stamps taken inside it) and in the Python loop "
+        "(simulate(compiled=False)), alternating rounds in one process; the same Trace bit for "
+        "bit (tests/test_loop_kernel.py). Medians [us] after the warm-up; own = DAQP's reported "
+        "solve + setup time.",
+        "",
+        "| N | scenario | loop | step | build | solve | own | step / own |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for n, c in loop.items():
+        for key in ("python", "compiled"):
+            v = c[key]
+            lines.append(
+                f"| {n} | {c['scenario']} | {key} | {fmt(v['step_us'])} | {fmt(v['build_us'])} "
+                f"| {fmt(v['solve_us'])} | {fmt(v['own_us'])} | {fmt(v['step_over_own'])} |"
+            )
+    lines += [""]
+    for n, c in loop.items():
+        lines.append(
+            f"- N = {n}: Python / compiled step {c['speedup']:.2f}x; the loops' dq differ by "
+            f"{c['max_abs_dq_diff']:.1g} at most."
+        )
+    lines += [
+        "",
+        "DAQP solving each group of robots connected by this step's rows as its own QP (the "
+        "default; robots without rows in one group) against the whole QP (groups=false), both "
+        "in the compiled loop, grid-N, 300 steps:",
+        "",
+        "| N | whole step | grouped step | whole / grouped step | whole / grouped solve | own, "
+        "whole | own, grouped |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for g in r["growth"]:
+        w, gr = g["whole"], g["grouped"]
+        lines.append(
+            f"| {g['n_robots']} | {fmt(w['step_us'])} | {fmt(gr['step_us'])} | "
+            f"{g['speedup']:.2f}x | {g['solve_speedup']:.2f}x | {fmt(w['own_us'])} | "
+            f"{fmt(gr['own_us'])} |"
+        )
+    sl = r["slopes"]
+    lines += [
+        "",
+        f"Growth with N, log-log slopes over N = {r['growth'][0]['n_robots']}.."
+        f"{r['growth'][-1]['n_robots']}: step {sl['whole_step']:.2f} whole, "
+        f"{sl['grouped_step']:.2f} grouped; DAQP's own time {sl['whole_own']:.2f} whole, "
+        f"{sl['grouped_own']:.2f} grouped.",
+        "",
+        "Budgets (the issue's targets), each against its measurement:",
+        "",
+        "| budget | limit | measured | |",
+        "|---|---|---|---|",
+    ]
+    why = _why(r)
+    for b in r["budgets"]:
+        name = f"6. {b['what']} {b['budget']}"
+        checks[name] = b["met"]
+        note = "" if b["met"] else why.get(b["key"], "")
+        lines.append(
+            f"| {b['what']} | {b['budget']} | {b['measured']:.2f}x | {met(b['met'])}"
+            f"{': ' + note if note else ''} |"
+        )
+    lines.append("")
+    return lines
+
+
+def _why(r: dict) -> dict[str, str]:
+    """Why a budget of section 6 is missed, from what was measured."""
+    c3, c64 = r["compiled_vs_python"][3]["compiled"], r["compiled_vs_python"][64]["compiled"]
+    p3 = r["compiled_vs_python"][3]["python"]
+    g = r["grouped_vs_whole"][128]
+
+    def rest(c: dict) -> float:
+        return c["step_us"] - c["build_us"] - c["solve_us"]
+
+    return {
+        "compiled_speedup_n3": (
+            f"the Python loop's step is {fmt(p3['step_us'])} us; the compiled step keeps "
+            f"{fmt(c3['build_us'])} us of build, {fmt(c3['solve_us'])} us of solve and "
+            f"{fmt(rest(c3))} us of Euler, distances and stamps"
+        ),
+        "step_over_own_n3": (
+            f"DAQP's own timer covers {fmt(c3['own_us'])} us of the {fmt(c3['solve_us'])} us "
+            "solve: daqp_quadprog sets up and frees its workspace around it on every call, and "
+            f"the build ({fmt(c3['build_us'])} us) is outside it"
+        ),
+        "step_over_own_n64": (
+            f"the build ({fmt(c64['build_us'])} us) and the rest ({fmt(rest(c64))} us) against "
+            f"DAQP's own {fmt(c64['own_us'])} us: with groups DAQP's share of the step shrinks"
+        ),
+        "grouped_speedup_n128": (
+            f"the grouped solve is {g['solve_speedup']:.2f}x faster, but the build "
+            f"({fmt(g['grouped']['build_us'])} us) is the same in both steps"
+        ),
+    }

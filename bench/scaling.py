@@ -45,6 +45,7 @@ COLUMNS = [
     "active_mean",
     "fallback_steps",
     "run_s",
+    "loop",
     "skipped",
 ]
 
@@ -74,6 +75,7 @@ def one_run(family: str, n: int, spec: str, steps: int, warmup: int) -> dict:
         "active_mean": float(tr.active.mean()),
         "fallback_steps": int((tr.fallback != 0).sum()),
         "run_s": run_s,
+        "loop": tr.loop,
         "skipped": "",
     }
 

@@ -1,6 +1,6 @@
-"""`python -m bench.speed --out results`: the four speed targets measured in one run on one
-machine, written as results/speed.md (summary, pass/fail), results/speed.json (raw numbers),
-results/scaling.csv and results/figures/scaling*.png.
+"""`python -m bench.speed --out results`: the speed study, measured in one run on one machine and
+written as results/speed.md (measurements, each budget with its measured value, met or missed),
+results/speed.json (raw numbers), results/scaling.csv and results/figures/scaling*.png.
 
 1. whole closed-loop step at N = 3 (paper-encounter, daqp) against the naive path of
    bench.baselines; the builder alone against the loop builder; the step against DAQP's own time.
@@ -10,6 +10,8 @@ results/scaling.csv and results/figures/scaling*.png.
 4. scale: step time against N for line-N and grid-N (bench.scaling).
 5. capsules: the capsule step at grid-64 with daqp, point-to-link rows against the one row per
    link pair they replaced (bench.capsules).
+6. the compiled closed loop against the Python loop, DAQP's groups against one QP, and the
+   grid-N growth with groups (bench.loop).
 Timings are ratios measured in the same run; absolute times depend on the machine and its load.
 """
 
@@ -30,10 +32,11 @@ from scara_qp.simulation.outputs import atomic_write, versions
 from scara_qp.study.environment import cpu_model
 
 from . import scaling
-from .capsules import capsules_target
+from .capsules import capsules_study
 from .common import log_slope
-from .report import report, verdict
-from .targets import START, TARGETS, log, overhead_target, rnn_target, step_target
+from .loop import loop_study
+from .report import met, report
+from .study import BUDGETS, START, log, overhead_study, rnn_study, step_study
 
 
 def machine() -> dict:
@@ -48,7 +51,7 @@ def machine() -> dict:
     }
 
 
-def scaling_target(steps: int, cap_s: float, budget_s: float, out: Path, sizes) -> dict:
+def scaling_study(steps: int, cap_s: float, budget_s: float, out: Path, sizes) -> dict:
     table = scaling.run(steps=steps, cap_s=cap_s, budget_s=budget_s, sizes=sizes, progress=log)
     atomic_write(out / "scaling.csv", table.to_csv(index=False))
     from scara_qp import plots
@@ -118,7 +121,7 @@ def clean(o):
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.speed", description=__doc__.split("\n")[0])
     p.add_argument("--out", default="results", help="results folder (default results/)")
-    p.add_argument("--targets", default="1,2,3,4,5", help="which targets to run (default all)")
+    p.add_argument("--sections", default="1,2,3,4,5,6", help="which sections to run (default all)")
     p.add_argument("--rounds", type=int, default=3, help="rounds of target 1 (default 3)")
     p.add_argument("--steps", type=int, default=scaling.STEPS, help="steps per scaling run")
     p.add_argument("--cap", type=float, default=20.0, help="skip a scaling run predicted longer")
@@ -140,44 +143,50 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write(out / "speed.md", text)
         log(f"wrote {out / 'speed.md'} from {args.from_json}")
         return 0
-    targets = {t.strip() for t in args.targets.split(",")}
-    res: dict = {"machine": machine(), "targets": TARGETS}
+    targets = {t.strip() for t in args.sections.split(",")}
+    res: dict = {"machine": machine(), "budgets": BUDGETS}
     phases = {}
     if "1" in targets:
-        log("target 1: whole step and builder at N = 3 vs the naive path")
+        log("section 1: whole step and builder at N = 3 vs the naive path")
         t0 = time.perf_counter()
-        res["step"] = step_target(args.rounds)
+        res["step"] = step_study(args.rounds)
         phases["step"] = time.perf_counter() - t0
         log(f"  naive / package = {res['step']['ratio_naive_over_package']:.1f}x")
     if "2" in targets:
-        log("target 2: wrapper overhead on recorded closed-loop sequences")
+        log("section 2: wrapper overhead on recorded closed-loop sequences")
         t0 = time.perf_counter()
-        res["overhead"] = overhead_target()
+        res["overhead"] = overhead_study()
         phases["overhead"] = time.perf_counter() - t0
     if "3" in targets:
-        log("target 3: rnn compiled kernel vs numpy substeps")
+        log("section 3: rnn compiled kernel vs numpy substeps")
         t0 = time.perf_counter()
-        res["rnn"] = rnn_target()
+        res["rnn"] = rnn_study()
         phases["rnn"] = time.perf_counter() - t0
         log(f"  numpy / compiled per step = {res['rnn']['ratio_step']:.1f}x")
     if "5" in targets:
-        log("target 5: capsules step at grid-64, point-to-link rows vs one row per link pair")
+        log("section 5: capsules step at grid-64, point-to-link rows vs one row per link pair")
         t0 = time.perf_counter()
-        res["capsules"] = capsules_target()
+        res["capsules"] = capsules_study()
         phases["capsules"] = time.perf_counter() - t0
         log(f"  point-to-link / link pairs = {res['capsules']['ratio_step']:.2f}x")
+    if "6" in targets:
+        log("section 6: compiled loop vs Python loop, DAQP's groups vs one QP")
+        t0 = time.perf_counter()
+        res["loop"] = loop_study()
+        phases["loop"] = time.perf_counter() - t0
+        log(f"  N = 3 compiled speed-up {res['loop']['compiled_vs_python'][3]['speedup']:.1f}x")
     if "4" in targets:
         budget = max(60.0, args.total - (time.perf_counter() - START))
-        log(f"target 4: scaling with N (budget {budget:.0f} s, cap {args.cap:g} s per run)")
+        log(f"section 4: scaling with N (budget {budget:.0f} s, cap {args.cap:g} s per run)")
         t0 = time.perf_counter()
         sizes = tuple(int(s) for s in args.sizes.split(","))
-        res["scaling"] = scaling_target(args.steps, args.cap, budget, out, sizes)
+        res["scaling"] = scaling_study(args.steps, args.cap, budget, out, sizes)
         phases["scaling"] = time.perf_counter() - t0
     res["phases_s"] = phases
     res["elapsed_s"] = time.perf_counter() - START
     res["machine"]["load_average_end"] = list(os.getloadavg())
     text, checks = report(res)
-    res["checks"] = checks
+    res["budgets_met"] = checks
     atomic_write(out / "speed.json", json.dumps(clean(res), indent=2, allow_nan=False) + "\n")
     atomic_write(out / "speed.md", text)
     log(
@@ -185,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
         + (f", {out / 'scaling.csv'}" if "4" in targets else "")
     )
     for k, v in checks.items():
-        print(f"  {verdict(v)}  {k}")
+        print(f"  {met(v):6s}  {k}")
     return 0
 
 

@@ -113,10 +113,10 @@ def test_link_pair_builder_is_the_earlier_capsule_rows():
 def test_capsules_target_and_its_report():
     """bench.capsules runs both capsule row forms through the same closed loop (a short one
     here) and speed.md's section states the ratio it checks."""
-    from bench.capsules import capsules_target
+    from bench.capsules import capsules_study
     from bench.report import capsules_report
 
-    res = capsules_target(rounds=1, steps=60, warmup=10)
+    res = capsules_study(rounds=1, steps=60, warmup=10)
     assert res["candidates"] == {"point_to_link": 12 * 1208, "link_pairs": 4 * 1208}
     for key in ("point_to_link", "link_pairs"):
         assert res[key]["rows_mean"] > 0 and res[key]["step_us"] > 0
@@ -126,3 +126,29 @@ def test_capsules_target_and_its_report():
     ((name, ok),) = checks.items()
     assert ok == (res["ratio_step"] <= 2.0) and name.startswith("5. capsules step at grid-64")
     assert f"**{res['ratio_step']:.2f}x**" in text
+
+
+def test_loop_study_and_its_report(monkeypatch: pytest.MonkeyPatch):
+    """bench.loop measures the compiled loop against the Python loop and groups against one QP
+    (short runs here); speed.md's section 6 states each budget with its measurement, met or
+    missed (with why), never PASS or FAIL."""
+    import bench.loop as loop
+    from bench.report import loop_report
+
+    monkeypatch.setattr(loop, "LOOP_CASES", {3: ("paper-encounter", 120), 64: ("grid-64", 80)})
+    monkeypatch.setattr(loop, "GROUP_SIZES", (16, 64, 128))
+    monkeypatch.setattr(loop, "GROUP_STEPS", 80)
+    monkeypatch.setattr(loop, "WARMUP", 10)
+    res = loop.loop_study(rounds=1)
+    for n in (3, 64):
+        c = res["compiled_vs_python"][n]
+        assert c["compiled"]["loop"] == "compiled" and c["python"]["loop"] == "python"
+        assert c["same_trace"] and c["max_abs_dq_diff"] == 0.0
+        assert c["speedup"] == c["python"]["step_us"] / c["compiled"]["step_us"]
+    assert set(res["grouped_vs_whole"]) == {64, 128}
+    assert res["grouped_vs_whole"][128]["max_abs_dq_diff"] < 1e-9  # the same loop, to rounding
+    checks: dict = {}
+    text = "\n".join(loop_report(res, checks))
+    assert len(checks) == 4 and "PASS" not in text and "FAIL" not in text
+    for b in res["budgets"]:
+        assert f"{b['measured']:.2f}x | {'met' if b['met'] else 'missed'}" in text

@@ -271,8 +271,10 @@ def _plan(N, robot_i, robot_j, grouped):
                 else:
                     new[g] = free
             label[i] = new[g]
-    robots, rows, local = np.empty(N, dtype=np.int64), np.empty(m, dtype=np.int64), np.empty(
-        N, dtype=np.int64
+    robots, rows, local = (
+        np.empty(N, dtype=np.int64),
+        np.empty(m, dtype=np.int64),
+        np.empty(N, dtype=np.int64),
     )
     start, row_start = np.zeros(count + 1, dtype=np.int64), np.zeros(count + 1, dtype=np.int64)
     for i in range(N):
@@ -331,10 +333,17 @@ def _group_inputs(g, plan, Hb, f, values, columns, h, row_id, lb, ub, state, war
         i = robots[a + k]
         Hg[k] = Hb[i]
         for c in range(2):
-            fg[2 * k + c], lbg[2 * k + c], ubg[2 * k + c] = f[2 * i + c], lb[2 * i + c], ub[2 * i + c]
+            fg[2 * k + c], lbg[2 * k + c], ubg[2 * k + c] = (
+                f[2 * i + c],
+                lb[2 * i + c],
+                ub[2 * i + c],
+            )
             zbg[2 * k + c] = zbs[2 * i + c]
-    vg, cg, hg, idg = np.empty((m, 4)), np.empty((m, 4), dtype=np.int64), np.empty(m), np.empty(
-        m, dtype=np.int64
+    vg, cg, hg, idg = (
+        np.empty((m, 4)),
+        np.empty((m, 4), dtype=np.int64),
+        np.empty(m),
+        np.empty(m, dtype=np.int64),
     )
     for k in range(m):
         r = rows[row_start[g] + k]

@@ -123,7 +123,11 @@ class RNN(_Network):
 
     def solve(self, qp: QP) -> Solution:
         x, lam, z_box = self._answer(qp)
-        span, rho, given = self.settings["k0"] * self.dt, self.settings["rho"], self.settings["substeps"]
+        span, rho, given = (
+            self.settings["k0"] * self.dt,
+            self.settings["rho"],
+            self.settings["substeps"],
+        )
         if self._fast:
             nsub, rule = tracking_step(qp.H_blocks, qp.f, qp.columns, qp.values, qp.h,
                                        qp.row_id, qp.lb, qp.ub, span, rho, given,
@@ -169,7 +173,11 @@ class ConvergedRNN(_Network):
     def solve(self, qp: QP) -> Solution:
         x, lam, z_box = self._answer(qp)
         warm, tol = self.settings["warm_start"], self.settings["eps"] or 1e-6
-        its_max, check, rho = self.settings["max_iter"], self.settings["check"], self.settings["rho"]
+        its_max, check, rho = (
+            self.settings["max_iter"],
+            self.settings["check"],
+            self.settings["rho"],
+        )
         if self._fast:
             code, its = converged_step(qp.H_blocks, qp.f, qp.columns, qp.values, qp.h,
                                        qp.row_id, qp.lb, qp.ub, tol, its_max, check, rho, warm,

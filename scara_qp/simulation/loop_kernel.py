@@ -208,7 +208,7 @@ def _steps(k, end, pending, build, solver, logs, rec_f, rec_i, clock, stamp):
             _record(k, m, status, its, own, H, f, cols, vals, h, lb, ub, x, zm, z_box, rec_f,
                     rec_i)  # fmt: skip
             ok = False
-            if status == SOLVED or status == INACCURATE or status == TRACKING:
+            if status in (SOLVED, INACCURATE, TRACKING):
                 ok, d_point, d_link = advance(x, lb, ub, dt, P, mpairs, gaps, k, q_log, dq_log,
                                               ee_log)  # fmt: skip
             if not ok:
@@ -238,4 +238,3 @@ def _record(k, m, status, its, own, H, f, cols, vals, h, lb, ub, x, z, z_box, re
     rec_f[6, k] = np.inf if np.isnan(dual) else dual
     rec_f[7, k] = np.inf if np.isnan(gap) else gap
     rec_f[8, k] = np.nan
-

@@ -15,7 +15,8 @@ from ..model.clearance import metric_pairs, pair_gaps
 from ..model.problem import QP, Builder
 from ..model.scenario import Scenario
 from . import loop_kernel
-from .step import ACTIVE_TOL, FALLBACKS, USABLE, advance, fallback
+from .step import ACTIVE_TOL, USABLE, advance, fallback
+from .step import FALLBACKS as FALLBACKS  # part of this module's interface
 
 
 @dataclass(frozen=True)

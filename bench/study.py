@@ -1,4 +1,5 @@
-"""Measurements of targets 1-3 of the speed benchmarks (run by bench.speed).
+"""Sections 1-3 of the speed study (run by bench.speed): measurements, and the budgets they are
+held to (BUDGETS; speed.md says of each whether it is met).
 
 1. whole closed-loop step at N = 3 (paper-encounter, daqp) against the naive path of
    bench.baselines, the step taken apart, the builder alone against the loop builder, and the
@@ -8,9 +9,9 @@
 3. rnn: the compiled kernel against the numpy substep loop (time, per-step output, trajectory).
 Each returns a dict of plain numbers (speed.json); times are medians [us] unless named otherwise.
 
-The breakdowns reach into package internals (private names) only inside `piece` (and the one
-C-call timing of daqp_pieces, guarded the same way): one whose internals moved is reported as a
-missing number (None) with the error as its note.
+The breakdowns reach into package internals (private names) only inside `piece`: one whose
+internals moved is reported as a missing number (None) with the error as its note. Constants
+and kernels the package has (statuses, DAQP's infinity, the step's end) come from it.
 """
 
 from __future__ import annotations
@@ -25,11 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from scara_qp.backends import make_backend, timed_solve
+from scara_qp.backends.daqp import DAQP_INF
 from scara_qp.backends.kkt import residuals, violation_and_active
 from scara_qp.backends.patterns import Window
 from scara_qp.model.clearance import metric_pairs, pair_gaps
 from scara_qp.model.problem import Builder
 from scara_qp.simulation.simulate import simulate
+from scara_qp.simulation.step import USABLE as STEP_USABLE
+from scara_qp.simulation.step import advance as step_advance
 
 from .baselines import loop_build, naive_run
 from .common import (
@@ -46,10 +50,10 @@ from .common import (
     replay_specs,
 )
 
-TARGETS = {
+BUDGETS = {
     "step_vs_naive": 10.0,  # naive step / package step >=
     "builder_vs_loop": 10.0,  # loop builder / Builder >=
-    "step_vs_daqp_own": 4.0,  # package step / DAQP's own time <= (stretch)
+    "step_vs_daqp_own": 4.0,  # package step / DAQP's API call on the full QP <=
     "rnn_compiled_vs_numpy": 20.0,  # numpy step / compiled step >=
     "rnn_output": 1e-10,  # per-step output difference <=
     "rnn_trajectory": 1e-6,  # closed-loop trajectory difference <=
@@ -58,8 +62,7 @@ TARGETS = {
     "wall_over_own": 2.0,  # a backend's wall / own time above this gets a profile
     "capsules_vs_link_pairs": 2.0,  # capsule step, point-to-link / link-pair rows <= (grid-64)
 }
-USABLE = ("solved", "inaccurate", "tracking")
-DAQP_INF = 1e30  # DAQP's infinity (scara_qp.backends.daqp.DAQP_INF)
+USABLE = [s.value for s in STEP_USABLE]
 START = time.perf_counter()
 
 
@@ -83,7 +86,7 @@ def piece(out: dict, name: str, fn, args_list: list, resolve: bool = False) -> N
 # ---- target 1: whole step and builder at N = 3 -------------------------------------------
 
 
-def step_target(rounds: int, warmup: int = 100) -> dict:
+def step_study(rounds: int, warmup: int = 100) -> dict:
     sc = load(*SMALL)
     sc_off = load(SMALL[0], (*SMALL[1], "safety.cull=false"))
     simulate(sc, make_backend("daqp"), steps=200)  # compile caches, imports
@@ -140,57 +143,37 @@ def step_target(rounds: int, warmup: int = 100) -> dict:
         n / p for n, p in zip(rm["naive"], rm["package"], strict=True)
     )
     out["anatomy_us"] = step_anatomy(ref)
-    out["builder"] = builder_target(ref, rounds)
-    out["stretch"] = stretch_target(ref, med["package"], out["package_breakdown_us"]["daqp_own"])
+    out["builder"] = builder_study(ref, rounds)
+    out["stretch"] = stretch_study(ref, med["package"], out["package_breakdown_us"]["daqp_own"])
     return out
 
 
 def daqp_pieces(qps: list, dt: float) -> dict:
     """The package's DAQP backend taken apart on fresh copies of a QP sequence (as a closed
-    loop hands them over): the whole timed solve; `prepare`, the compiled call that writes H, f,
-    A, the bounds and the warm start (sense) into the kept buffers (structured form: see the
-    backend); the DAQP call on what prepare wrote for each step (the C function through ctypes);
-    DAQP's own time; the rest (x, z, z_box mapped back, the Solution, the timing wrapper). For
-    comparison, daqp.solve (the c_api=false path) on the same arguments, copied."""
+    loop hands them over): the whole timed solve (one compiled call, daqp.solve_compiled,
+    writes the inputs and the warm start, calls DAQP's C entry and maps the answer back), of
+    which DAQP's own time; `prepare` alone (the inputs of the whole QP); for comparison,
+    daqp.solve (the c_api=false path) on prepare's arguments, copied."""
     import daqp
 
     be = make_backend("daqp")
     be.start(dt)
-    calls, sols, direct_ns, moved = [], [], [], None
-    clock = time.perf_counter_ns
-    for qp in qps:
-        structured, args = be.prepare(fresh(qp))
-        calls.append(tuple(a.copy() for a in args))
-        if be.path == "c_api" and moved is None:  # the C call on this step's inputs, alone
-            try:
-                direct = be._direct[structured]  # (package internals: see the module docstring)
-                t0 = clock()
-                direct.solve(qp.n + qp.m)
-                direct_ns.append(clock() - t0)
-            except (AttributeError, KeyError, TypeError) as error:
-                moved, direct_ns = error, []
-        sols.append(timed_solve(be, fresh(qp))[0])
+    calls = [tuple(a.copy() for a in be.prepare(fresh(qp))[1]) for qp in qps]
     be = make_backend("daqp")
     be.start(dt)
-    total, prep, call, wrapper = (
+    sols = [timed_solve(be, fresh(qp))[0] for qp in qps]
+    be = make_backend("daqp")
+    be.start(dt)
+    total, prep, wrapper = (
         f"daqp backend solve (timed_solve; DAQP called by {be.path})",
-        "  prepare: one compiled call, H, f, A, bounds, sense (warm start)",
-        "  daqp_quadprog through ctypes",
-        "  (for comparison: daqp.solve on the same arguments, the c_api=false path)",
+        "  prepare alone: the inputs of the whole QP and its warm start",
+        "  (for comparison: daqp.solve on prepare's arguments, the c_api=false path)",
     )
     out: dict = {}
     piece(out, total, partial(timed_solve, be), fresh_args(qps))
-    piece(out, prep, lambda: be.prepare, fresh_args(qps), resolve=True)
-    out[call] = med_us(direct_ns[20:]) if len(direct_ns) > 20 else None
-    if moved is not None:
-        out.setdefault("notes", {})[call] = f"not measured: {moved!r}"
     own = [s.solver_time for s in sols if s.solver_time is not None]
     out["    of which DAQP's own time"] = float(np.median(own)) * 1e6 if own else None
-    parts = [out[k] for k in (total, prep, call)]
-    if None not in parts:
-        out["  rest: x, z, z_box from DAQP's answer, Solution, timing wrapper"] = parts[0] - sum(
-            parts[1:]
-        )
+    piece(out, prep, be.prepare, fresh_args(qps))
     piece(out, wrapper, daqp.solve, calls)
     return out
 
@@ -204,7 +187,6 @@ def step_anatomy(ref, every: int = 5) -> dict:
     recorded states (indented names are parts of the piece above), then the bookkeeping that
     simulate does off the timed path."""
     from scara_qp.model import problem
-    from scara_qp.simulation import simulate as sim
 
     sc = ref.scenario
     b = Builder(sc)
@@ -235,8 +217,7 @@ def step_anatomy(ref, every: int = 5) -> dict:
         (s.x, qp.lb, qp.ub, sc.dt, pose.points, pairs, gaps, k, *logs)
         for k, (s, (qp, pose)) in enumerate(zip(sols, built, strict=True))
     ]
-    piece(out, "_advance: clip, Euler, logs, distances (compiled)", lambda: sim._advance,
-          advance, resolve=True)  # fmt: skip
+    piece(out, "step.advance: clip, Euler, logs, distances (compiled)", step_advance, advance)
     off = "off the timed path:"
     check = [(qp, s.x, 1e-6) for s, qp in zip(sols, qps, strict=True)]
     piece(out, f"{off} kkt.violation_and_active", violation_and_active, check)
@@ -245,7 +226,7 @@ def step_anatomy(ref, every: int = 5) -> dict:
     return out
 
 
-def builder_target(ref, rounds: int) -> dict:
+def builder_study(ref, rounds: int) -> dict:
     """Builder.assemble against loop_build on the states of the recorded closed loop."""
     out = {}
     large = record(*LARGE)
@@ -281,7 +262,7 @@ def builder_target(ref, rounds: int) -> dict:
     return out
 
 
-def stretch_target(ref, step_us: float, own_us: float) -> dict:
+def stretch_study(ref, step_us: float, own_us: float) -> dict:
     """The step against DAQP's own solve time of the N = 3 QP, two ways. The issue's anchor
     ("DAQP's own API solves in about 6 us", 6 variables, 24 rows) is the wall time of one
     daqp.solve call on the full QP, cold: measured here on the recorded states. DAQP's internal
@@ -378,14 +359,14 @@ def backend_row(spec: str, rec, warmup: int, prof: int) -> dict:
         "usable_fraction": float(np.isin(rp.status[warmup:], USABLE).mean()),
         "x_max_abs_diff_vs_recorder": float(np.abs(rp.x - rec.dq).max()),
     }
-    if ratio is not None and ratio > TARGETS["wall_over_own"]:
+    if ratio is not None and ratio > BUDGETS["wall_over_own"]:
         row["where"] = where_time_goes(spec, rec.qps, dt, 5, prof)
         if spec == "daqp":
             row["pieces_us"] = daqp_pieces(rec.qps[warmup : warmup + 300], dt)
     return row
 
 
-def overhead_target() -> dict:
+def overhead_study() -> dict:
     out = {}
     for label, (name, ov), warmup, prof in (("N=3", SMALL, 100, 1000), ("N=32", LARGE, 20, 100)):
         rec = record(name, ov)
@@ -425,7 +406,7 @@ def overhead_target() -> dict:
 # ---- target 3: rnn compiled against numpy ------------------------------------------------
 
 
-def rnn_target(warmup: int = 100) -> dict:
+def rnn_study(warmup: int = 100) -> dict:
     """The rnn backend compiled and numpy (public: the closed loops), then its kernels alone
     from the same recorded states (rnn_kernels)."""
     sc = load("paper-encounter", ("duration=2",))

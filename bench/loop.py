@@ -3,8 +3,9 @@
 1. compiled / Python loop: DAQP's whole step (simulate's step_ns) with the compiled loop against
    the Python loop (simulate(compiled=False)), at N = 3 (paper-encounter) and N = 64 (grid-64),
    in alternating rounds in this process, with the step against DAQP's own time in each;
-2. grouped / whole: DAQP solving each group of connected robots alone (the default) against
-   one QP (groups=false), both in the compiled loop, at N = 64 and 128 (grid-N);
+2. grouped / whole: DAQP solving groups of connected robots alone (the default packing of at
+   least 16 robots a group, and every component alone, groups=1) against one QP (groups=0),
+   all in the compiled loop, at N = 64 and 128 (grid-N);
 3. the grid-N growth with and without groups, N = 16 .. 128: log-log slopes of the step and of
    DAQP's own time.
 Times are medians after WARMUP steps, pooled over the rounds; the budgets are the issue's.
@@ -73,11 +74,16 @@ def loop_study(rounds: int = ROUNDS) -> dict:
         for key in ("compiled", "python"):
             r[key]["step_over_own"] = r[key]["step_us"] / r[key]["own_us"]
         res["compiled_vs_python"][n] = r | {"scenario": name, "steps": steps}
-    groups = {"grouped": ("daqp", {}), "whole": ("daqp:groups=false", {})}
+    groups = {
+        "grouped": ("daqp", {}),
+        "components": ("daqp:groups=1", {}),
+        "whole": ("daqp:groups=0", {}),
+    }
     for n in GROUP_SIZES:
         r = _rounds(f"grid-{n}", GROUP_STEPS, groups, rounds if n >= 64 else 1)
         r["speedup"] = r["whole"]["step_us"] / r["grouped"]["step_us"]
         r["solve_speedup"] = r["whole"]["solve_us"] / r["grouped"]["solve_us"]
+        r["components_speedup"] = r["whole"]["step_us"] / r["components"]["step_us"]
         res["growth"].append({"n_robots": n} | r)
         if n in (64, 128):
             res["grouped_vs_whole"][n] = r

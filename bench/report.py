@@ -497,20 +497,21 @@ def loop_report(r: dict, checks: dict) -> list[str]:
         )
     lines += [
         "",
-        "DAQP solving each group of robots connected by this step's rows as its own QP (the "
-        "default; robots without rows in one group) against the whole QP (groups=false), both "
-        "in the compiled loop, grid-N, 300 steps:",
+        "DAQP solving the robots connected by this step's rows as their own QPs (the default "
+        "`groups=16`: components packed into groups of at least 16 robots; `groups=1`: every "
+        "component alone) against the whole QP (`groups=0`), all in the compiled loop, grid-N, "
+        "300 steps (step and solve medians [us]):",
         "",
-        "| N | whole step | grouped step | whole / grouped step | whole / grouped solve | own, "
-        "whole | own, grouped |",
-        "|---|---|---|---|---|---|---|",
+        "| N | whole step | grouped step | whole / grouped step | whole / grouped solve | "
+        "whole / components step | own, whole | own, grouped |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for g in r["growth"]:
         w, gr = g["whole"], g["grouped"]
         lines.append(
             f"| {g['n_robots']} | {fmt(w['step_us'])} | {fmt(gr['step_us'])} | "
-            f"{g['speedup']:.2f}x | {g['solve_speedup']:.2f}x | {fmt(w['own_us'])} | "
-            f"{fmt(gr['own_us'])} |"
+            f"{g['speedup']:.2f}x | {g['solve_speedup']:.2f}x | {g['components_speedup']:.2f}x "
+            f"| {fmt(w['own_us'])} | {fmt(gr['own_us'])} |"
         )
     sl = r["slopes"]
     lines += [

@@ -40,6 +40,11 @@ from .base import CODES, EPS, FAILED, WARM, Backend, Option, Solution, Status
 from .registry import register
 
 DAQP_INF = 1e30  # DAQP treats bounds at or beyond this as absent
+# The groups option's default, the fewest robots DAQP solves as one QP: each call of
+# daqp_quadprog costs about 1.5 us around DAQP's own time (its workspace is set up and freed),
+# so small components go together (measured on grid-N, each component alone: 0.8x the whole
+# QP's step at N = 16, 2.3x faster at N = 128; bench.loop).
+GROUP_LEAST = 16
 
 # Every DAQP exit flag (daqp 0.11, api.h DAQP_EXIT_*).
 STATUS = {
@@ -91,10 +96,11 @@ class DAQP(Backend):
             "about 1 us less per call at N = 3); false, or another daqp: daqp.solve",
         ),
         "groups": Option(
-            bool,
-            True,
-            "solve each group of robots connected by this step's rows as its own QP (the QP "
-            "separates exactly; robots without rows go together); false: one QP",
+            int,
+            GROUP_LEAST,
+            "solve the robots connected by this step's rows as their own QPs (the QP separates "
+            "exactly), components packed into groups of at least this many robots; 0: one QP",
+            low=0,
         ),
     }
 
@@ -146,7 +152,7 @@ class DAQP(Backend):
         positional arguments (H, f, A, bupper, blower, sense) for qp, written into the kept
         buffers (valid until the next call) with the warm start in sense."""
         state = self._ready(qp.n, qp.n_candidates)
-        plan = _plan(qp.n // 2, qp.robot_i, qp.robot_j, False)
+        plan = _plan(qp.n // 2, qp.robot_i, qp.robot_j, qp.n // 2)
         warm = _warm(state)
         structured, n, m = _group_inputs(0, plan, qp.H_blocks, qp.f, qp.values, qp.columns, qp.h,
                                          qp.row_id, qp.lb, qp.ub, state, warm)  # fmt: skip
@@ -177,7 +183,8 @@ class DAQP(Backend):
         """solve_compiled's work with daqp.solve for the DAQP call (c_api=false)."""
         import daqp
 
-        plan = _plan(f.shape[0] // 2, robot_i, robot_j, self.settings["groups"])
+        N = f.shape[0] // 2
+        plan = _plan(N, robot_i, robot_j, self.settings["groups"] or N)
         warm = _warm(state)
         overall, iterations, own = 1, 0, 0.0
         for g in range(plan[0]):
@@ -224,7 +231,8 @@ def solve_compiled(Hb, f, values, columns, h, row_id, robot_i, robot_j, lb, ub, 
     start (row ids (R,), z by those (R,), z_box (n,)). Returns (status code, iterations summed
     over the groups, solver time [s] summed, nan after a failure)."""
     flags, forms = state[0], state[4]
-    plan = _plan(f.shape[0] // 2, robot_i, robot_j, flags[5] != 0)
+    N = f.shape[0] // 2
+    plan = _plan(N, robot_i, robot_j, flags[5] if flags[5] > 0 else N)
     warm = _warm(state)
     overall, iterations, own = 1, 0, 0.0
     for g in range(plan[0]):
@@ -246,31 +254,34 @@ def solve_compiled(Hb, f, values, columns, h, row_id, robot_i, robot_j, lb, ub, 
 
 
 @njit
-def _plan(N, robot_i, robot_j, grouped):
+def _plan(N, robot_i, robot_j, least):
     """The groups the QP is solved in: (count, robots (N,) by group, each group's start in
     them (count + 1,), rows (m,) by group, each group's start in them, each robot's place in
-    its group (N,)). grouped: the connected components of the rows (problem.components), the
-    robots without rows all in one group (their QPs are separate anyway); else one group.
-    Robots and rows keep their order within a group."""
+    its group (N,)). The connected components of the rows (problem.components), in the order of
+    their first robot, packed in that order into groups of at least `least` robots (a last
+    smaller group joins the one before): robots of different components share no row, so any
+    union of components is solved exactly alone. least >= N: one group. Robots and rows keep
+    their order within a group."""
     m = robot_i.shape[0]
     label = np.zeros(N, dtype=np.int64)
-    count = components(robot_i, robot_j, label) if grouped else 1
-    if count > 1:  # robots without rows: one group, numbered where the first of them is
-        busy = np.zeros(count, dtype=np.bool_)
-        for r in range(m):
-            busy[label[robot_i[r]]] = True
-        new, free, count = np.full(count, -1), -1, 0
+    count = components(robot_i, robot_j, label) if least < N else 1
+    if count > 1:
+        size = np.zeros(count, dtype=np.int64)
         for i in range(N):
-            g = label[i]
-            if new[g] < 0:
-                if busy[g] or free < 0:
-                    new[g] = count
-                    count += 1
-                    if not busy[g]:
-                        free = new[g]
-                else:
-                    new[g] = free
-            label[i] = new[g]
+            size[label[i]] += 1
+        into, current, filled = np.empty(count, dtype=np.int64), 0, 0
+        for g in range(count):
+            into[g] = current
+            filled += size[g]
+            if filled >= least:
+                current, filled = current + 1, 0
+        if filled > 0 and current > 0:  # the last group is short: into the one before
+            for g in range(count):
+                if into[g] == current:
+                    into[g] = current - 1
+        count = current + (1 if filled > 0 and current == 0 else 0)
+        for i in range(N):
+            label[i] = into[label[i]]
     robots, rows, local = (
         np.empty(N, dtype=np.int64),
         np.empty(m, dtype=np.int64),
@@ -323,8 +334,13 @@ def _cold(state):
 def _group_inputs(g, plan, Hb, f, values, columns, h, row_id, lb, ub, state, warm):
     """Write group g's QP (its robots' variables, its rows, in the group's own columns) into the
     kept buffers with _inputs; returns (structured, its n, its m)."""
-    _, robots, start, rows, row_start, local = plan
+    count, robots, start, rows, row_start, local = plan
     flags, kept, sense, eye, zbs = state[0], state[1], state[2], state[3], state[7]
+    if count == 1:  # the whole QP: no copies
+        structured = _inputs(flags[3] != 0, Hb, f, values, columns, h, row_id, lb, ub, warm,
+                             zbs, kept, sense, zbs.shape[0] // 2)  # fmt: skip
+        _identity(eye, f.shape[0], structured, flags)
+        return structured, f.shape[0], h.shape[0]
     a, b = start[g], start[g + 1]
     N, m = b - a, row_start[g + 1] - row_start[g]
     n = 2 * N
@@ -353,20 +369,32 @@ def _group_inputs(g, plan, Hb, f, values, columns, h, row_id, lb, ub, state, war
             vg[k, c], cg[k, c] = values[r, c], 2 * local[col // 2] + col % 2
     structured = _inputs(flags[3] != 0, Hg, fg, vg, cg, hg, idg, lbg, ubg, warm, zbg, kept, sense,
                          zbs.shape[0] // 2)  # fmt: skip
-    if structured and flags[6] != n:  # the identity of this size
+    _identity(eye, n, structured, flags)
+    return structured, n, m
+
+
+@njit
+def _identity(eye, n, structured, flags):
+    """Make eye (flat) the n x n identity of the structured form, unless it is (flags[6]: the
+    size it has)."""
+    if structured and flags[6] != n:
         for i in range(flags[6]):
             eye[i * flags[6] + i] = 0.0
         for i in range(n):
             eye[i * n + i] = 1.0
         flags[6] = n
-    return structured, n, m
 
 
 @njit
 def _group_answer(g, plan, structured, state, y, lam, x, z, z_box):
     """Group g's answer from DAQP's y and lam, mapped back (_recover) into x, z, z_box."""
-    _, robots, start, rows, row_start, _ = plan
+    count, robots, start, rows, row_start, _ = plan
     kept, ids, zbs = state[1], state[5], state[7]
+    if count == 1:  # the whole QP: no copies
+        fac = _split(kept, zbs.shape[0] // 2, ids.shape[0])[5]
+        n, m = x.shape[0], z.shape[0]
+        _recover(structured, fac, y[:n], lam[: n + m], x, z, z_box)
+        return
     a, N, m0 = start[g], start[g + 1] - start[g], row_start[g]
     n, m = 2 * N, row_start[g + 1] - m0
     fac = _split(kept, zbs.shape[0] // 2, ids.shape[0])[5][:N]

@@ -106,6 +106,29 @@ class OSQP(Backend):
         self._status = {int(s): STATUS.get(s.name, Status.FAILED) for s in osqp.SolverStatus}
         self._solver = solver
 
+    def _update(self, qp: QP) -> None:
+        """The step's values into OSQP's workspace: through the extension's own update calls
+        where osqp's Python wrapper exposes them (osqp 1.x: OSQP._solver; the wrapper's update
+        adds clips the buffers do not need and a cache for derivatives, about 10 us a step at
+        N = 3), else through OSQP.update."""
+        Px = triu_values(qp.H_blocks)
+        ext = getattr(self._solver, "_solver", None)
+        if ext is None or not hasattr(ext, "update_data_vec"):
+            self._solver.update(q=qp.f, l=self._l, u=self._u, Px=Px, Ax=self._Ax)
+            return
+        ext.update_data_vec(q=qp.f, l=self._l, u=self._u)
+        ext.update_data_mat(P_x=Px, P_i=None, A_x=self._Ax, A_i=None)
+
+    def _run(self):
+        """Solve: (info, x, y), from the extension directly where it is exposed (the wrapper's
+        solve copies every info field into a fresh namespace each call)."""
+        ext = getattr(self._solver, "_solver", None)
+        if ext is None or not hasattr(ext, "solution"):
+            res = self._solver.solve(raise_error=False)
+            return res.info, res.x, res.y
+        ext.solve()
+        return ext.info, ext.solution.x, ext.solution.y
+
     def _fill(self, qp: QP) -> None:
         """Scatter qp's rows into the window-sized Ax, l and u buffers."""
         R, place = self._window.size, self._window.place
@@ -124,20 +147,17 @@ class OSQP(Backend):
                 self._setup(qp)
             else:
                 self._fill(qp)
-                self._solver.update(
-                    q=qp.f, l=self._l, u=self._u, Px=triu_values(qp.H_blocks), Ax=self._Ax
-                )
-            res = self._solver.solve(raise_error=False)
+                self._update(qp)
+            info, x, y = self._run()
         except osqp.OSQPException:  # a setup or update OSQP refuses: start afresh next step
             self.reset()
             return failed(qp)
-        info = res.info
         status = self._status.get(info.status_val, Status.FAILED)
-        x = np.array(res.x)
+        x = np.array(x)
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
             return failed(qp, status if status is Status.INFEASIBLE else Status.FAILED, info.iter)
         R = self._window.size
-        y = np.array(res.y)
+        y = np.array(y)
         return Solution(
             x=x,
             z=np.maximum(y[self._window.place], 0.0),

@@ -103,6 +103,38 @@ def scaling_study(steps: int, cap_s: float, budget_s: float, out: Path, sizes) -
     }
 
 
+# Sections 1-3, 5, 6 (4, the scaling study, takes what is left of the time budget):
+# key -> (speed.json's name, what it measures, the study, a line to log of its result)
+SECTIONS = {
+    "1": (
+        "step",
+        "whole step and builder at N = 3 vs the naive path",
+        lambda a: step_study(a.rounds),
+        lambda r: f"naive / package = {r['ratio_naive_over_package']:.1f}x",
+    ),
+    "2": ("overhead", "wrapper overhead on recorded closed-loop sequences",
+          lambda a: overhead_study(), None),
+    "3": (
+        "rnn",
+        "rnn compiled kernel vs numpy substeps",
+        lambda a: rnn_study(),
+        lambda r: f"numpy / compiled per step = {r['ratio_step']:.1f}x",
+    ),
+    "5": (
+        "capsules",
+        "capsules step at grid-64, point-to-link rows vs one row per link pair",
+        lambda a: capsules_study(),
+        lambda r: f"point-to-link / link pairs = {r['ratio_step']:.2f}x",
+    ),
+    "6": (
+        "loop",
+        "compiled loop vs Python loop, DAQP's groups vs one QP",
+        lambda a: loop_study(),
+        lambda r: f"N = 3 compiled speed-up {r['compiled_vs_python'][3]['speedup']:.1f}x",
+    ),
+}  # fmt: skip
+
+
 def clean(o):
     """o with numpy scalars and arrays as Python values and non-finite floats as None (JSON)."""
     if isinstance(o, dict):
@@ -146,35 +178,14 @@ def main(argv: list[str] | None = None) -> int:
     targets = {t.strip() for t in args.sections.split(",")}
     res: dict = {"machine": machine(), "budgets": BUDGETS}
     phases = {}
-    if "1" in targets:
-        log("section 1: whole step and builder at N = 3 vs the naive path")
-        t0 = time.perf_counter()
-        res["step"] = step_study(args.rounds)
-        phases["step"] = time.perf_counter() - t0
-        log(f"  naive / package = {res['step']['ratio_naive_over_package']:.1f}x")
-    if "2" in targets:
-        log("section 2: wrapper overhead on recorded closed-loop sequences")
-        t0 = time.perf_counter()
-        res["overhead"] = overhead_study()
-        phases["overhead"] = time.perf_counter() - t0
-    if "3" in targets:
-        log("section 3: rnn compiled kernel vs numpy substeps")
-        t0 = time.perf_counter()
-        res["rnn"] = rnn_study()
-        phases["rnn"] = time.perf_counter() - t0
-        log(f"  numpy / compiled per step = {res['rnn']['ratio_step']:.1f}x")
-    if "5" in targets:
-        log("section 5: capsules step at grid-64, point-to-link rows vs one row per link pair")
-        t0 = time.perf_counter()
-        res["capsules"] = capsules_study()
-        phases["capsules"] = time.perf_counter() - t0
-        log(f"  point-to-link / link pairs = {res['capsules']['ratio_step']:.2f}x")
-    if "6" in targets:
-        log("section 6: compiled loop vs Python loop, DAQP's groups vs one QP")
-        t0 = time.perf_counter()
-        res["loop"] = loop_study()
-        phases["loop"] = time.perf_counter() - t0
-        log(f"  N = 3 compiled speed-up {res['loop']['compiled_vs_python'][3]['speedup']:.1f}x")
+    for key, (name, what, study, said) in SECTIONS.items():
+        if key in targets:
+            log(f"section {key}: {what}")
+            t0 = time.perf_counter()
+            res[name] = study(args)
+            phases[name] = time.perf_counter() - t0
+            if said:
+                log("  " + said(res[name]))
     if "4" in targets:
         budget = max(60.0, args.total - (time.perf_counter() - START))
         log(f"section 4: scaling with N (budget {budget:.0f} s, cap {args.cap:g} s per run)")

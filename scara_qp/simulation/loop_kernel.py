@@ -41,8 +41,9 @@ if HAVE_NUMBA:
     from ..backends.rnn_kernel import converged_step, tracking_step
     from ..core.native import now_ns
 
-# Rows of the kernel's record arrays: the Trace's float fields (in this order), then its int
-# fields, the status code and each step's start stamp.
+# The Trace's per-step float and int fields (simulate records them; in this order they are the
+# rows of the kernel's record arrays, the ints followed by the status code and each step's start
+# stamp).
 FLOATS = (
     "solver_time",
     "min_point_distance",

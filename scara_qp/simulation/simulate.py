@@ -96,8 +96,8 @@ def simulate(
     builder = Builder(sc) if builder is None else builder
     pairs = metric_pairs(sc.arms)
     gaps = pair_gaps(sc.arms, pairs)
-    rec = {k: np.zeros(S) for k in Trace.__dataclass_fields__ if k in _SCALAR_FIELDS}
-    for k in ("build_ns", "solve_ns", "step_ns", "iterations", "rows", "active", "fallback"):
+    rec = {k: np.zeros(S) for k in loop_kernel.FLOATS}
+    for k in loop_kernel.INTS:
         rec[k] = np.zeros(S, dtype=np.int64)
     rec["status"] = np.empty(S, dtype=object)
     q_log, dq_log = np.zeros((S, N, 2)), np.zeros((S, n))
@@ -171,19 +171,6 @@ def _trace(sc, backend, S, logs, ref_log, rec, qps, loop: str) -> Trace:
         loop=loop,
         **rec,
     )
-
-
-_SCALAR_FIELDS = (
-    "solver_time",
-    "min_point_distance",
-    "min_link_clearance",
-    "max_violation",
-    "max_multiplier",
-    "primal",
-    "dual",
-    "gap",
-    "opt_error",
-)
 
 
 _NAN = np.full(1, np.nan)  # stands for an unusable answer: advance rejects it

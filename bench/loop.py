@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scara_qp.backends import make_backend
-from scara_qp.simulation.simulate import simulate
+from scara_qp import make_backend, simulate
 
 from .common import load, log_slope
 

@@ -25,13 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from scara_qp import Builder, simulate
 from scara_qp.backends import make_backend, timed_solve
 from scara_qp.backends.daqp import DAQP_INF
 from scara_qp.backends.kkt import residuals, violation_and_active
 from scara_qp.backends.patterns import Window
 from scara_qp.model.clearance import metric_pairs, pair_gaps
-from scara_qp.model.problem import Builder
-from scara_qp.simulation.simulate import simulate
 from scara_qp.simulation.step import USABLE as STEP_USABLE
 from scara_qp.simulation.step import advance as step_advance
 

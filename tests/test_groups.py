@@ -9,11 +9,10 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from scara_qp.backends import make_backend
+from scara_qp import make_backend, simulate
 from scara_qp.backends.daqp import _plan
 from scara_qp.model import scenario
 from scara_qp.model.problem import components
-from scara_qp.simulation.simulate import simulate
 
 
 def labels(N: int, edges: list[tuple[int, int]]) -> np.ndarray:

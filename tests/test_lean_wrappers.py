@@ -8,11 +8,10 @@ from functools import cache
 import numpy as np
 import pytest
 
-from scara_qp.backends import make_backend
+from scara_qp import make_backend, simulate
 from scara_qp.backends.osqp import OSQP
 from scara_qp.backends.patterns import triu_values
 from scara_qp.model import scenario
-from scara_qp.simulation.simulate import simulate
 
 
 @cache

@@ -10,11 +10,10 @@ import warnings
 import numpy as np
 import pytest
 
-from scara_qp.backends import make_backend
+from scara_qp import Trace, make_backend, simulate
 from scara_qp.backends.daqp import DAQP
 from scara_qp.model import scenario
 from scara_qp.simulation.loop_kernel import LOOP_ENV
-from scara_qp.simulation.simulate import Trace, simulate
 
 TIMES = {"build_ns", "solve_ns", "step_ns", "solver_time"}
 SCENARIOS = ["paper-encounter", "random-8:seed=1", "grid-64"]

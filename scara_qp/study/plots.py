@@ -1,10 +1,13 @@
 """Figures of runs and benchmarks: the paper's panels, the k0 comparison, solve-time
 distributions, scaling with N, and every backend of one scenario overlaid.
 
-Every function draws on a matplotlib Figure (no pyplot, no global state): the one it is given
-(`fig`, or `ax` for one-axes figures) or a new one, and returns it; `save` writes a Figure in
-any of FORMATS. A backend has one colour in every figure (`backend_color`); legends sit outside
-the data. Distances and paths are in [m], times in [s], solve and step times in [us].
+Every function draws on a matplotlib Figure (no pyplot, no global state) in the paper style
+(scara_qp.style) and returns it. One convention for all of them (and for population_plots): a
+function that draws several panels takes `fig=` (it adds its axes to that Figure), one that
+draws one axes takes `ax=`; without it, a new Figure of `width` ('column': 3.5 in, 'page': 7.16
+in, or inches) and a height the content needs. `save` writes a Figure in any of FORMATS, fonts
+embedded as TrueType. A backend has one colour in every figure (`backend_color`); legends sit
+outside the data. Distances and paths are in [m], times in [s], solve and step times in [us].
 """
 
 from __future__ import annotations
@@ -18,21 +21,20 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
-from matplotlib.axis import Axis
 from matplotlib.colors import to_hex, to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator
+from matplotlib.ticker import NullLocator
 
 from ..model.kinematics import Arms
 from ..simulation.simulate import Trace
+from . import style
+from .style import SMALL_PT, Width, styled
 
 DPI = 200  # [dots/in] of raster formats
 FORMATS = ("png", "pdf", "svg")
 DEFAULT_FORMATS = ("png", "pdf")
-PAGE = 7.2  # [in] figure width of a two-column page
-COLUMN = 3.5  # [in] figure width of one column
 ERROR_FLOOR = 1e-7  # [m] tracking errors are clipped to this on log axes
 SNAPSHOTS = 4  # evenly spaced steps (the last dropped) at which the paths panel draws arms
 MARGIN_LINEAR = 1 / 30  # the distance panels' symlog axis is linear within d0 / 30 of d0
@@ -141,10 +143,11 @@ def save(fig: Figure, path: Path, formats: Iterable[str] = DEFAULT_FORMATS) -> l
     path.parent.mkdir(parents=True, exist_ok=True)
     stem = path.stem if path.suffix[1:] in FORMATS else path.name  # 'rnn_k0=1e3' keeps '.0'
     out = []
-    for fmt in formats:
-        target = path.with_name(f"{stem}.{fmt}")
-        fig.savefig(target, dpi=DPI, format=fmt)
-        out.append(target)
+    with style.paper():  # TrueType fonts in pdf and ps
+        for fmt in formats:
+            target = path.with_name(f"{stem}.{fmt}")
+            fig.savefig(target, dpi=DPI, format=fmt)
+            out.append(target)
     return out
 
 
@@ -208,19 +211,14 @@ def _backend_styles(specs: Sequence[str]) -> list[dict[str, Any]]:
     return [{"color": backend_color(k), "lw": float(w)} for k, w in zip(specs, widths, strict=True)]
 
 
-def _legend(fig: Figure, axes: Iterable[Axes], ncols: int = 4) -> None:
-    """One legend below the panels (never over the data): every labelled artist once."""
+def _legend(fig: Figure, axes: Iterable[Axes], grow: bool) -> None:
+    """One legend below the panels (never over the data): every labelled artist once, in as
+    many columns as fit; grow: the figure taller by the legend's height."""
     entries: dict[str, Any] = {}
     for ax in axes:
         for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
             entries.setdefault(label, handle)
-    fig.legend(
-        list(entries.values()),
-        list(entries),
-        loc="outside lower center",
-        ncols=min(ncols, len(entries)),
-        fontsize="small",
-    )
+    style.fit_legend(fig, list(entries.values()), list(entries), grow)
 
 
 def references(ax: Axes, ref: np.ndarray) -> None:
@@ -233,8 +231,8 @@ def references(ax: Axes, ref: np.ndarray) -> None:
 
 def _paths(ax: Axes, trace: Trace, styles: Sequence[dict], labels: Sequence[str | None]) -> None:
     """End-effector paths of every robot of one run (one style and label per robot), solid."""
-    for i, (style, label) in enumerate(zip(styles, labels, strict=True)):
-        ax.plot(*trace.ee[:, i].T, "-", label=label, **style)
+    for i, (look, label) in enumerate(zip(styles, labels, strict=True)):
+        ax.plot(*trace.ee[:, i].T, "-", label=label, **look)
 
 
 DISTANCE_STYLES = (
@@ -255,9 +253,9 @@ def _margin_axis(ax: Axes, d0: float, what: str) -> None:
 def _distances(ax: Axes, runs: dict[str, Trace], styles: Sequence[dict], keys=DISTANCE_STYLES):
     """Each run's min point distance (solid) and min link clearance (dotted) minus d0 [m]."""
     d0 = next(iter(runs.values())).scenario.d0
-    for trace, style in zip(runs.values(), styles, strict=True):
+    for trace, look in zip(runs.values(), styles, strict=True):
         for key, ls, _ in keys:
-            ax.plot(trace.t, getattr(trace, key) - d0, ls=ls, **style)
+            ax.plot(trace.t, getattr(trace, key) - d0, ls=ls, **look)
     if len(keys) > 1:
         for _, ls, text in keys:
             ax.plot([], [], color="k", ls=ls, label=text)
@@ -266,13 +264,13 @@ def _distances(ax: Axes, runs: dict[str, Trace], styles: Sequence[dict], keys=DI
 
 def _multipliers(ax: Axes, runs: dict[str, Trace], styles: Sequence[dict]) -> None:
     """Largest constraint multiplier of each run against time (gaps where none reported)."""
-    for (label, trace), style in zip(runs.items(), styles, strict=True):
+    for (label, trace), look in zip(runs.items(), styles, strict=True):
         missing = bool(np.isnan(trace.max_multiplier).all())
         ax.plot(
             trace.t,
             trace.max_multiplier,
             label=f"{label} (no duals)" if missing else label,
-            **style,
+            **look,
         )
     ax.set_xlabel("t [s]")
     ax.set_ylabel("max multiplier λ [-]")
@@ -282,8 +280,8 @@ def _errors(
     ax: Axes, t: np.ndarray, errors: np.ndarray, styles: Sequence[dict], labels: Sequence[str]
 ) -> None:
     """Tracking errors (S, K) [m] against t (S,) [s], one line per column, log scale."""
-    for e, style, label in zip(errors.T, styles, labels, strict=True):
-        ax.plot(t, np.maximum(e, ERROR_FLOOR), label=label, **style)
+    for e, look, label in zip(errors.T, styles, labels, strict=True):
+        ax.plot(t, np.maximum(e, ERROR_FLOOR), label=label, **look)
     ax.set_yscale("log")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("tracking error ‖r − r_d‖ [m]")
@@ -296,16 +294,19 @@ def _worst_errors(traces: dict[str, Trace]) -> np.ndarray:
 
 def _letter(axes: Sequence[Axes]) -> None:
     for ax, letter in zip(axes, "abcd", strict=False):
-        ax.set_title(f"({letter})", loc="left", fontsize="medium")
+        ax.set_title(f"({letter})", loc="left")
         ax.grid(alpha=0.3)
 
 
-def _panels(fig: Figure | None, shape: tuple[int, int], size: tuple[float, float], title: str):
-    """fig (a new one of size [in] if None) with a grid of lettered panels, and the axes."""
-    fig = fig if fig is not None else Figure(figsize=size, layout="constrained")
+def _panels(
+    fig: Figure | None, shape: tuple[int, int], width: Width, height: float, title: str
+) -> tuple[Figure, np.ndarray]:
+    """fig (a new one width by height [in] if None) with a grid of lettered panels, and the
+    axes; the title wrapped to the figure's width."""
+    fig = fig if fig is not None else style.figure(width, height)
     axes = np.atleast_1d(fig.subplots(*shape))
     _letter(axes.flat)
-    fig.suptitle(title)
+    fig.suptitle(style.wrap(title, fig.get_figwidth()))
     return fig, axes
 
 
@@ -316,13 +317,15 @@ def _snapshots(trace: Trace) -> np.ndarray:
     return np.unique(np.append(even, np.argmin(trace.min_point_distance)))
 
 
-def paper_panels(trace: Trace, fig: Figure | None = None) -> Figure:
+@styled
+def paper_panels(trace: Trace, fig: Figure | None = None, width: Width = "page") -> Figure:
     """The paper's Figs. 4/6 for one run: (a) end-effector paths against the references with the
     arms at 3-4 instants (lighter is earlier), (b) min point distance and link clearance minus
     d0, (c) max multiplier, (d) tracking error of each robot (log). Drawn on fig if given."""
     sc, n = trace.scenario, trace.scenario.n_robots
+    new = fig is None
     fig, (top, bottom) = _panels(
-        fig, (2, 2), (PAGE, 6.6), f"{_describe(trace)}, backend {trace.backend}"
+        fig, (2, 2), width, _grid_height(width), f"{_describe(trace)}, backend {trace.backend}"
     )
     robots = [{"color": color(i), "lw": 1.3} for i in range(n)]
     names = [f"robot {i}" for i in range(n)]
@@ -340,70 +343,81 @@ def paper_panels(trace: Trace, fig: Figure | None = None) -> Figure:
     _distances(top[1], one, black)
     _multipliers(bottom[0], one, black)
     _errors(bottom[1], trace.t, trace.tracking_error, robots, [None] * n)
-    _legend(fig, [top[0], top[1]])
+    _legend(fig, [top[0], top[1]], new)
     return fig
 
 
-def compare_panels(traces: dict[str, Trace], fig: Figure | None = None) -> Figure:
+@styled
+def compare_panels(
+    traces: dict[str, Trace], fig: Figure | None = None, width: Width = "page"
+) -> Figure:
     """The four panels with every backend (keys: specs) of one scenario overlaid, each in its
     backend_color (earlier ones wider): (a) end-effector paths and the arms at the start, (b)
     distances minus d0, (c) max multiplier, (d) max tracking error over robots."""
     first = next(iter(traces.values()))
     n = first.scenario.n_robots
     styles = _backend_styles(list(traces))
+    new = fig is None
     fig, (top, bottom) = _panels(
-        fig, (2, 2), (PAGE, 6.8), f"{_describe(first)}: {len(traces)} backends"
+        fig, (2, 2), width, _grid_height(width), f"{_describe(first)}: {len(traces)} backends"
     )
     ax = top[0]
     Robots(ax, first.scenario.arms, first.q[0], ["0.6"] * n, alpha=0.5)
     references(ax, first.ref)
-    for (label, trace), style in zip(traces.items(), styles, strict=True):
-        _paths(ax, trace, [style] * n, [label] + [None] * (n - 1))
+    for (label, trace), look in zip(traces.items(), styles, strict=True):
+        _paths(ax, trace, [look] * n, [label] + [None] * (n - 1))
     _workspace(ax)
     _distances(top[1], traces, styles)
     _multipliers(bottom[0], traces, styles)
     _errors(bottom[1], first.t, _worst_errors(traces), styles, [None] * len(traces))
     bottom[1].set_ylabel("max tracking error over robots [m]")
-    _legend(fig, [top[0], top[1], bottom[0]])
+    _legend(fig, [top[0], top[1], bottom[0]], new)
     return fig
 
 
-def k0_comparison(traces: dict[str, Trace], fig: Figure | None = None) -> Figure:
+@styled
+def k0_comparison(
+    traces: dict[str, Trace], fig: Figure | None = None, width: Width = "page"
+) -> Figure:
     """The paper's Fig. 5, plus safety, for several RNN specs (keys, e.g. 'rnn:k0=1000.0'): (a)
     max multiplier, (b) max tracking error over robots and (c) min point distance minus d0,
-    against time. Where the barrier binds, (c) shows what a slow network costs."""
+    against time (side by side on a page, stacked in a column). Where the barrier binds, (c)
+    shows what a slow network costs."""
     first = next(iter(traces.values()))
     styles = _backend_styles(list(traces))
+    new = fig is None
+    wide = style.inches(width) > style.COLUMN if new else fig.get_figwidth() > style.COLUMN
     fig, axes = _panels(
         fig,
-        (1, 3),
-        (PAGE, 3.4),
+        (1, 3) if wide else (3, 1),
+        width,
+        3.2 if wide else 6.4,
         f"{_describe(first)}: RNN gain k0 (backend {first.backend.partition(':')[0]})",
     )
     _multipliers(axes[0], traces, styles)
     _errors(axes[1], first.t, _worst_errors(traces), styles, [None] * len(traces))
     axes[1].set_ylabel("max tracking error over robots [m]")
     _distances(axes[2], traces, styles, DISTANCE_STYLES[:1])
-    _legend(fig, axes)
+    _legend(fig, axes, new)
     return fig
 
 
-def _plain_log(axis: Axis) -> None:
-    """Log-axis ticks at 1, 2, 5 per decade, written as plain numbers."""
-    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    axis.set_minor_formatter(NullFormatter())
+def _grid_height(width: Width) -> float:
+    """[in] height of a 2 x 2 grid of panels with a legend below, for a figure width."""
+    return 5.0 if style.inches(width) > style.COLUMN else 4.4
 
 
-def _one_axes(ax: Axes | None, size: tuple[float, float]) -> tuple[Figure, Axes]:
+def one_axes(ax: Axes | None, width: Width, height: float) -> tuple[Figure, Axes]:
+    """ax and its Figure, or a new Figure width by height [in] with one axes."""
     if ax is not None:
         return ax.get_figure(), ax
-    fig = Figure(figsize=size, layout="constrained")
+    fig = style.figure(width, height)
     return fig, fig.subplots()
 
 
+@styled
 def runtime_distribution(
-    times: dict[str, np.ndarray], title: str, ax: Axes | None = None
+    times: dict[str, np.ndarray], title: str, ax: Axes | None = None, width: Width = "column"
 ) -> Figure:
     """Solve-time distribution [us] of each backend (keys: specs) as horizontal box plots in
     its backend_color on a log axis, fastest median on top, the median written beside each box.
@@ -416,7 +430,8 @@ def runtime_distribution(
         raise ValueError("runtime_distribution: no backend has a positive finite time")
     names = sorted(samples, key=lambda k: np.median(samples[k]), reverse=True)
     data = [samples[k] for k in names]
-    fig, ax = _one_axes(ax, (COLUMN * 1.6, 1.3 + 0.42 * len(names)))
+    new = ax is None
+    fig, ax = one_axes(ax, width, 1.0 + 0.2 * len(names))
     boxes = ax.boxplot(
         data,
         orientation="horizontal",
@@ -437,34 +452,32 @@ def runtime_distribution(
             xytext=(6, 0),
             textcoords="offset points",
             va="center",
-            fontsize="small",
+            fontsize=SMALL_PT,
         )
     ax.set_xscale("log")
-    _plain_log(ax.xaxis)
     ax.margins(x=0.15)
     ax.grid(axis="x", which="both", alpha=0.3)
     ax.set_xlabel("solve time [µs]")
-    fig.legend(
-        loc="outside lower center",
-        ncols=2,
-        handles=[
-            Line2D([], [], color="k", lw=2, label="median"),
-            Patch(facecolor="0.8", edgecolor="k", label="box p25–p75, whiskers p1–p99"),
-        ],
-        fontsize="x-small",
-    )
-    ax.set_title(title)
+    handles = [
+        Line2D([], [], color="k", lw=2),
+        Patch(facecolor="0.8", edgecolor="k"),
+    ]
+    style.fit_legend(fig, handles, ["median", "box p25–p75, whiskers p1–p99"], new)
+    ax.set_title(style.wrap(title, fig.get_figwidth()))
+    style.log_ticks(ax, "x")
     return fig
 
 
 SCALING_COLUMNS = ("backend", "n_robots", "step_us_median", "step_us_p95")
 
 
+@styled
 def scaling(
     table: pd.DataFrame,
     title: str = "Speed and scale: step time against N",
     period_us: float | None = 1000.0,
     ax: Axes | None = None,
+    width: Width = "column",
 ) -> Figure:
     """Whole-step time [us] against the number of robots N, one line per backend (spec) in its
     backend_color: the median with a band up to p95, log-log axes, and the control period
@@ -473,7 +486,8 @@ def scaling(
     missing = [c for c in SCALING_COLUMNS if c not in table.columns]
     if missing:
         raise ValueError(f"scaling table lacks columns {missing}; needs {list(SCALING_COLUMNS)}")
-    fig, ax = _one_axes(ax, (COLUMN * 1.9, 3.8))
+    new = ax is None
+    fig, ax = one_axes(ax, width, 2.6)
     for name, rows in table.sort_values("n_robots").groupby("backend", sort=True):
         n, med, p95 = (rows[c].to_numpy(float) for c in SCALING_COLUMNS[1:])
         c = backend_color(str(name))
@@ -489,6 +503,7 @@ def scaling(
     ax.grid(which="both", alpha=0.3)
     ax.set_xlabel("number of robots N")
     ax.set_ylabel("step time [µs] (median, band to p95)")
-    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
-    ax.set_title(title)
+    style.fit_legend(fig, *ax.get_legend_handles_labels(), new)
+    ax.set_title(style.wrap(title, fig.get_figwidth()))
+    style.log_ticks(ax, "y")
     return fig

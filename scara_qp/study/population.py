@@ -9,12 +9,14 @@ Accuracy metrics come from repeat 0, times from the timing repeats.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pandas as pd
 
 from ..simulation.metrics import SAFETY_TOL
 from . import stats
-from .report import Table
+from .report import DASH, Table, fmt, slug
 
 POINT = ["population", "variant", "model", "backend", "profile"]
 RUN_COLUMNS = [
@@ -84,14 +86,28 @@ def statistics(runs: pd.DataFrame) -> pd.DataFrame:
 
 def _cell(line: pd.Series, name: str, scale: float = 1.0, percent: bool = False) -> str:
     e = stats.Estimate(line[name], line[f"{name}_low"], line[f"{name}_high"], int(line["runs"]))
-    return e.text(scale, percent=percent)
+    text = e.text(scale, percent=percent)
+    return DASH if text == "-" else text
 
 
 HEADER = [
     "backend", "runs", "safe", "links >= d0", "depth med. [mm]", "depth max [mm]",
-    "tracking RMS med. [mm] (IQR)", "solve med. [us]", "solve p99 [us]", "step med. [us]",
-    "step max [us]", "fallback steps", "active steps",
+    "tracking RMS med. [mm] (IQR)", "solve med. [µs]", "solve p99 [µs]", "step med. [µs]",
+    "step max [µs]", "fallback steps", "active steps",
 ]  # fmt: skip
+KEYS = [
+    "backend", "runs", "safe", "link_safe", "depth", "depth_max", "tracking", "solve",
+    "solve_p99", "step", "step_max", "fallback", "active",
+]  # fmt: skip
+PAPER_KEYS = ("runs", "safe", "link_safe", "depth_max", "tracking", "step")
+
+
+def name(population: str, model: str, profile: str, variant: str) -> str:
+    """A population table's short name: 'pop-random100-points' for '100 random-N (...)'."""
+    m = re.match(r"(\d+) ([a-z]+)", population)
+    pop = f"{m[2]}{m[1]}" if m else slug(population)[:16]
+    parts = ["pop", pop, model, "" if profile == "default" else profile, slug(variant)]
+    return "-".join(filter(None, parts))
 
 
 def tables(stat: pd.DataFrame) -> list[Table]:
@@ -101,7 +117,10 @@ def tables(stat: pd.DataFrame) -> list[Table]:
     for (pop, variant, model, profile), part in stat.groupby(keys, sort=False, dropna=False):
         rows = []
         for _, line in part.iterrows():
-            timed = f" (n = {int(line['timed'])})" if line["timed"] != line["runs"] else ""
+            few = 0 < line["timed"] != line["runs"]
+            timed = f" (n = {int(line['timed'])})" if few else ""
+            iqr = f" ({fmt(1e3 * line['tracking_q1'])}-{fmt(1e3 * line['tracking_q3'])})"
+            tracking = _cell(line, "tracking", 1e3)
             rows.append(
                 [
                     line["backend"],
@@ -109,13 +128,12 @@ def tables(stat: pd.DataFrame) -> list[Table]:
                     _cell(line, "safe", percent=True),
                     _cell(line, "link_safe", percent=True),
                     _cell(line, "depth", 1e3),
-                    f"{1e3 * line['depth_max']:.3g}",
-                    _cell(line, "tracking", 1e3)
-                    + f" ({1e3 * line['tracking_q1']:.3g}-{1e3 * line['tracking_q3']:.3g})",
-                    _cell(line, "solve") + timed,
+                    fmt(1e3 * line["depth_max"]),
+                    tracking + ("" if tracking == DASH else iqr),
+                    _cell(line, "solve") + ("" if _cell(line, "solve") == DASH else timed),
                     _cell(line, "solve_p99"),
                     _cell(line, "step"),
-                    f"{line['step_max']:.3g}",
+                    fmt(line["step_max"]),
                     _cell(line, "fallback", percent=True),
                     _cell(line, "active", percent=True),
                 ]
@@ -127,5 +145,9 @@ def tables(stat: pd.DataFrame) -> list[Table]:
             "clearance likewise; depth: d0 minus the closest guarded approach (0 when safe); "
             "times: medians over timed runs of each run's median / p99"
         )
-        out.append(Table(caption, HEADER, rows, set()))
+        out.append(
+            Table(
+                caption, HEADER, rows, set(), name(pop, model, profile, variant), KEYS, PAPER_KEYS
+            )
+        )
     return out

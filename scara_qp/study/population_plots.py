@@ -2,22 +2,27 @@
 frontier over k0 and rho, the closest approach relative to d0 per backend, tracking error
 against step time (Pareto front), and Dolan-More performance profiles of solve time.
 
-Each function draws on a new matplotlib Figure (or the given one) and returns it; saving is
-the caller's. Distances in [mm] relative to d0, times in [us].
+Each function draws one axes, in the paper style, on the given `ax` or on a new Figure of
+`width` ('column' or 'page', see scara_qp.style), and returns its Figure (the convention of
+scara_qp.plots); saving is the caller's. Distances in [mm] relative to d0, times in [us].
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ..backends import make_backend
 from ..simulation.metrics import SAFETY_TOL
-from . import stats
-from .plots import backend_color
+from . import stats, style
+from .plots import backend_color, one_axes
+from .style import SMALL_PT, Width, styled
 
-PAGE, COLUMN = 7.2, 3.5  # [in] figure widths of a two-column page and of one column
+# Pareto membership: values within this relative difference count as equal (the tables print
+# three significant digits; a 0.1 um difference of a 7.95 mm median puts nothing on the front)
+PARETO_RTOL = 1e-3
 
 
 def rnn_options(spec: str) -> tuple[float, float]:
@@ -26,14 +31,16 @@ def rnn_options(spec: str) -> tuple[float, float]:
     return float(settings["k0"]), float(settings["rho"])
 
 
+@styled
 def safety_frontier(
-    stat: pd.DataFrame, references: pd.DataFrame, fig: Figure | None = None
+    stat: pd.DataFrame, references: pd.DataFrame, ax: Axes | None = None, width: Width = "column"
 ) -> Figure:
     """Safety success rate of the tracking-mode network against k0, one line per rho with its
     95% CI band; references: lines of other backends on the same population, drawn as
-    horizontal lines. Points whose population was a budget subset say 'n = ...'."""
-    fig = fig or Figure(figsize=(COLUMN + 1.2, 3.0), layout="constrained")
-    ax = fig.add_subplot()
+    horizontal lines, one line and one legend entry for backends that coincide (same rate on
+    as many runs: the exact solvers). Points whose population was a budget subset say 'n = ...'."""
+    new = ax is None
+    fig, ax = one_axes(ax, width, 2.4)
     rnn = stat[stat["backend"].str.match(r"^rnn(:|$)")].copy()
     rnn[["k0", "rho"]] = [rnn_options(b) for b in rnn["backend"]]
     full = int(rnn["runs"].max()) if len(rnn) else 0
@@ -44,69 +51,80 @@ def safety_frontier(
         ax.fill_between(part["k0"], 100 * part["safe_low"], 100 * part["safe_high"], color=c,
                         alpha=0.2, lw=0)  # fmt: skip
         for _, line in part[part["runs"] < full].iterrows():
-            ax.annotate(f"n={int(line['runs'])}", (line["k0"], 100 * line["safe"]), fontsize=6,
-                        xytext=(3, -8), textcoords="offset points", color=c)  # fmt: skip
-    for k, (_, line) in enumerate(references.iterrows()):
-        ax.axhline(100 * line["safe"], color="0.3", lw=0.8, ls=(0, (4, 1 + k)),
-                   label=f"{line['backend']} (n={int(line['runs'])})")  # fmt: skip
+            ax.annotate(f"n={int(line['runs'])}", (line["k0"], 100 * line["safe"]),
+                        fontsize=SMALL_PT, xytext=(3, -8), textcoords="offset points",
+                        color=c)  # fmt: skip
+    same = references.groupby(["safe", "runs"], sort=False, dropna=False)["backend"].agg(list)
+    for k, ((safe, runs), names) in enumerate(same.items()):
+        label = style.wrap(f"{', '.join(names)} (n={int(runs)})", fig.get_figwidth() / 2, SMALL_PT)
+        ax.axhline(100 * safe, color="0.3", lw=0.8, ls=(0, (4, 1 + k)), label=label)
     ax.set_xscale("log")
     ax.set_xlabel("network gain k0 [1/s]")
-    ax.set_ylabel(f"safe runs [%] (d0 - {1e3 * SAFETY_TOL:g} mm held)")
+    ax.set_ylabel(f"safe runs [%] (d0 − {1e3 * SAFETY_TOL:g} mm held)")
     ax.set_ylim(-3, 103)
     ax.grid(alpha=0.3)
-    fig.legend(loc="outside right upper", fontsize=7)
+    style.fit_legend(fig, *ax.get_legend_handles_labels(), new)
     return fig
 
 
-def closest_approach(runs: pd.DataFrame, fig: Figure | None = None) -> Figure:
+@styled
+def closest_approach(runs: pd.DataFrame, ax: Axes | None = None, width: Width = "column") -> Figure:
     """Per backend: the distribution over runs of the closest guarded approach minus d0 [mm]
     (box: quartiles, whiskers 5-95%, dots: every run) on a symmetric log axis, 0 = at d0."""
     acc = runs[(runs["repeat"] == 0) & (runs["error"].fillna("") == "")]
     backends = list(dict.fromkeys(acc["backend"]))
-    fig = fig or Figure(figsize=(PAGE, 0.6 + 0.28 * max(len(backends), 3)), layout="constrained")
-    ax = fig.add_subplot()
+    new = ax is None
+    fig, ax = one_axes(ax, width, 1.0 + 0.17 * max(len(backends), 3))
     data = [1e3 * acc[acc["backend"] == b]["guarded_margin"].to_numpy() for b in backends]
     ax.boxplot(data, orientation="horizontal", whis=(5, 95), showfliers=False, widths=0.6)
     rng = np.random.default_rng(0)
     for k, (b, d) in enumerate(zip(backends, data, strict=True)):
         jitter = k + 1 + rng.uniform(-0.2, 0.2, d.size)
         ax.plot(d, jitter, ".", ms=2, color=backend_color(b), alpha=0.6)
-    ax.set_yticks(range(1, len(backends) + 1), backends, fontsize=7)
+    ax.set_yticks(range(1, len(backends) + 1), backends)
     ax.set_xscale("symlog", linthresh=0.1)
     ax.axvline(0.0, color="k", lw=0.8)
-    ax.axvline(-1e3 * SAFETY_TOL, color="r", lw=0.8, ls="--", label="d0 - tolerance")
-    ax.set_xlabel("closest guarded approach - d0 [mm] (symlog, linear within 0.1 mm)")
+    ax.axvline(-1e3 * SAFETY_TOL, color="r", lw=0.8, ls="--", label="d0 − tolerance")
+    ax.set_xlabel("closest guarded approach − d0 [mm]\n(symlog, linear within 0.1 mm)")
     ax.invert_yaxis()
     ax.grid(alpha=0.3, axis="x")
-    fig.legend(loc="outside lower right", fontsize=7)
+    style.fit_legend(fig, *ax.get_legend_handles_labels(), new)
     return fig
 
 
-def tracking_vs_time(stat: pd.DataFrame, fig: Figure | None = None) -> Figure:
+@styled
+def tracking_vs_time(stat: pd.DataFrame, ax: Axes | None = None, width: Width = "column") -> Figure:
     """Median tracking RMS [mm] against median step time [us] per backend, 95% CI bars both
-    ways; the Pareto front (nothing both faster and more accurate) joined and marked."""
-    fig = fig or Figure(figsize=(PAGE, 3.2), layout="constrained")
-    ax = fig.add_subplot()
-    front = stats.pareto_front(stat["step"].to_numpy(), stat["tracking"].to_numpy())
+    ways; the Pareto front (nothing both faster and more accurate, values within PARETO_RTOL
+    counting as equal) joined and marked."""
+    new = ax is None
+    fig, ax = one_axes(ax, width, 2.4)
+    front = stats.pareto_front(
+        stat["step"].to_numpy(), stat["tracking"].to_numpy(), rtol=PARETO_RTOL
+    )
     for on, (_, line) in zip(front, stat.iterrows(), strict=True):
         x, y = line["step"], 1e3 * line["tracking"]
         xerr = [[x - line["step_low"]], [line["step_high"] - x]]
         yerr = [[y - 1e3 * line["tracking_low"]], [1e3 * line["tracking_high"] - y]]
         label = line["backend"] + (" (Pareto front)" if on else "")
-        style = {"fmt": "D", "ms": 6} if on else {"fmt": "o", "ms": 4}
+        marker = {"fmt": "D", "ms": 5} if on else {"fmt": "o", "ms": 3.5}
         c = backend_color(line["backend"])
-        ax.errorbar(x, y, xerr=xerr, yerr=yerr, color=c, capsize=2, label=label, **style)
+        ax.errorbar(x, y, xerr=xerr, yerr=yerr, color=c, capsize=2, label=label, **marker)
     pts = stat[front].sort_values("step")
     ax.plot(pts["step"], 1e3 * pts["tracking"], "k-", lw=0.8, alpha=0.6)
     ax.set_xscale("log")
-    ax.set_xlabel("step time, median over runs [us] (log)")
-    ax.set_ylabel("tracking RMS, median over runs [mm]")
+    ax.set_xlabel("step time, median over runs [µs]")
+    ax.set_ylabel("tracking RMS,\nmedian over runs [mm]")
     ax.grid(alpha=0.3)
-    fig.legend(loc="outside right upper", fontsize=7)
+    style.fit_legend(fig, *ax.get_legend_handles_labels(), new)
+    style.log_ticks(ax, "x")
     return fig
 
 
-def performance_profiles(runs: pd.DataFrame, fig: Figure | None = None) -> Figure:
+@styled
+def performance_profiles(
+    runs: pd.DataFrame, ax: Axes | None = None, width: Width = "column"
+) -> Figure:
     """Dolan-More profiles of the median solve time of each timed run: the share of the
     population's scenarios on which a backend is within a factor tau of the fastest. A run
     that failed, was unsafe or fell back counts as not solved (never within any tau)."""
@@ -122,14 +140,18 @@ def performance_profiles(runs: pd.DataFrame, fig: Figure | None = None) -> Figur
     table = table.dropna()  # scenarios every backend was timed on
     taus = np.logspace(0, 3, 200)
     prof = stats.performance_profile(table.to_numpy(), taus)
-    fig = fig or Figure(figsize=(PAGE, 3.2), layout="constrained")
-    ax = fig.add_subplot()
+    new = ax is None
+    fig, ax = one_axes(ax, width, 2.4)
     for k, b in enumerate(table.columns):
         ax.step(taus, prof[k], where="post", color=backend_color(b), label=b, lw=1.2)
     ax.set_xscale("log")
     ax.set_ylim(0, 1.02)
-    ax.set_xlabel("tau: within this factor of the fastest backend's median solve time")
+    ax.set_xlabel(
+        style.wrap("tau: within this factor of the fastest backend's median solve time",
+                   fig.get_figwidth())
+    )  # fmt: skip
     ax.set_ylabel(f"share of scenarios (of {len(table)})")
     ax.grid(alpha=0.3)
-    fig.legend(loc="outside right upper", fontsize=7)
+    style.fit_legend(fig, *ax.get_legend_handles_labels(), new)
+    style.log_ticks(ax, "x")
     return fig

@@ -1,10 +1,20 @@
 """Tables of a sweep for a paper: per-scenario comparison (Markdown and booktabs LaTeX) and a
-qpbenchmark-style ranking (success rate, shifted geometric means relative to the best)."""
+qpbenchmark-style ranking (success rate, shifted geometric means relative to the best).
+
+A Table holds every column (summary.md, tables/NAME.csv); its LaTeX (tables/NAME.tex) shows
+the paper's subset of them at their natural size in a float as wide as they need (one column
+or both), never scaled. A cell without a value is a dash (DASH), explained in the caption.
+"""
 
 from __future__ import annotations
 
+import csv
+import io
 import math
-from dataclasses import dataclass
+import re
+import textwrap
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -24,6 +34,11 @@ ACCURACY = {
     "success_rate": ("success", 1, "max"),
     "fallbacks": ("fallbacks", 1, "min"),
 }
+# the comparison columns a paper table shows (the rest stay in summary.md and the CSV)
+PAPER_COLUMNS = (
+    "tracking_rms", "min_link_clearance", "link_violations", "opt_error_max", "success_rate",
+    "fallbacks", "solve_us_median", "step_us_median",
+)  # fmt: skip
 TIMING = {
     "solve_us_median": ("solve med. [µs]", 1, "min"),
     "solve_us_p95": ("solve p95 [µs]", 1, "min"),
@@ -32,7 +47,14 @@ TIMING = {
 }
 
 
-LATEX_PACKAGES = ("booktabs", "graphicx")  # \toprule etc.; \resizebox
+LATEX_PACKAGES = ("booktabs",)  # \toprule, \midrule, \bottomrule
+DASH = "–"  # a cell without a value
+DASH_NOTE = "–: no value (no run succeeded, or none was timed)"
+COLUMN_PT = 252.0  # [pt] width of one column of a two-column page (3.5 in)
+PAGE_PT = 516.0  # [pt] width of both columns (7.16 in)
+CHAR_EM = 0.5  # [em] width of a character of our cells (digits are 0.5 em in Computer Modern)
+TABCOLSEP_PT = 6.0  # [pt] LaTeX's \tabcolsep: each column's padding on either side
+FONTS = ((r"\footnotesize", 8.0), (r"\scriptsize", 7.0))  # [pt] in a 10 pt document
 # LaTeX for the characters of our cells that are special or not plain ASCII.
 _LATEX = {
     "\\": r"\textbackslash{}",
@@ -61,82 +83,166 @@ def latex_escape(text: str) -> str:
     return "".join(_LATEX.get(c, c) for c in text)
 
 
+def slug(text: str) -> str:
+    """text as a short label part: lower-case letters and digits only ('grid-9' -> 'grid9')."""
+    return re.sub(r"[^a-z0-9]", "", text.lower())
+
+
 @dataclass(frozen=True)
 class Table:
-    """A rendered table: a caption, the header, the rows of strings and the bold cells
-    (row, column) of the rows."""
+    """A rendered table: a caption, the header, the rows of strings, the bold cells (row,
+    column) of the rows, its name (the label tab:NAME and the file tables/NAME.tex), a key
+    per column ('backend' first) and the keys the paper's LaTeX shows by default."""
 
     caption: str
     header: list[str]
     rows: list[list[str]]
     bold: set[tuple[int, int]]
+    name: str = "table"
+    keys: list[str] = field(default_factory=list)
+    paper: tuple[str, ...] = ()
 
     @property
     def label(self) -> str:
-        """A LaTeX label from the caption: 'tab:' and its words joined by dashes."""
-        words = "".join(c.lower() if c.isalnum() else " " for c in self.caption).split()
-        return "tab:" + "-".join(words)
+        """The LaTeX label: 'tab:' and the name."""
+        return f"tab:{self.name}"
+
+    def select(self, keys: Sequence[str] | None = None) -> Table:
+        """The table with its first column and those of keys it has (default: paper; all
+        columns where it names none), bold cells kept."""
+        wanted = set(self.paper if keys is None else keys)
+        cols = [0] + [k for k, key in enumerate(self.keys) if k and key in wanted]
+        if len(cols) == 1:
+            cols = list(range(len(self.header)))
+        where = {k: j for j, k in enumerate(cols)}
+        return replace(
+            self,
+            header=[self.header[k] for k in cols],
+            rows=[[row[k] for k in cols] for row in self.rows],
+            bold={(r, where[k]) for r, k in self.bold if k in where},
+            keys=[self.keys[k] for k in cols] if self.keys else [],
+        )
+
+    @property
+    def dashed(self) -> bool:
+        return any(c == DASH for row in self.rows for c in row)
+
+    def full_caption(self) -> str:
+        """The caption, with what a dash means where the table has one."""
+        return self.caption + (f"; {DASH_NOTE}" if self.dashed else "")
 
     def markdown(self) -> str:
         cells = [
             [f"**{c}**" if (r, k) in self.bold else c for k, c in enumerate(row)]
             for r, row in enumerate(self.rows)
         ]
-        lines = [f"**{self.caption}**", "", "| " + " | ".join(self.header) + " |"]
+        lines = [f"**{self.full_caption()}**", "", "| " + " | ".join(self.header) + " |"]
         lines.append("|" + "|".join("---" for _ in self.header) + "|")
         lines += ["| " + " | ".join(row) + " |" for row in cells]
         return "\n".join(lines) + "\n"
 
-    def latex(self) -> str:
-        """A two-column-wide float (table*), scaled to the text width, with a label; needs the
-        LaTeX packages LATEX_PACKAGES."""
+    def csv(self) -> str:
+        """Every column, a header row then the cells (no bold)."""
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows([self.header, *self.rows])
+        return buf.getvalue()
+
+    def latex(self, keys: Sequence[str] | None = None) -> str:
+        """A booktabs float of the columns `select(keys)` keeps, at its natural size: in one
+        column (table) where it fits COLUMN_PT, else across both (table*), at 8 pt, or 7 pt
+        where 8 pt would not fit PAGE_PT; headers break before their unit. Needs the LaTeX
+        packages LATEX_PACKAGES."""
+        t = self.select(keys)
         esc = latex_escape
+        heads = [_header_lines(h) for h in t.header]
+        size, env = _layout([[*h, *(row[k] for row in t.rows)] for k, h in enumerate(heads)])
         cells = [
-            [rf"\textbf{{{esc(c)}}}" if (r, k) in self.bold else esc(c) for k, c in enumerate(row)]
-            for r, row in enumerate(self.rows)
+            [rf"\textbf{{{esc(c)}}}" if (r, k) in t.bold else esc(c) for k, c in enumerate(row)]
+            for r, row in enumerate(t.rows)
         ]
-        spec = "l" + "r" * (len(self.header) - 1)
+        spec = "l" + "r" * (len(t.header) - 1)
+        breaks = r" \\ "
+        head = [
+            rf"\shortstack[{'l' if k == 0 else 'r'}]{{{breaks.join(esc(x) for x in h)}}}"
+            for k, h in enumerate(heads)
+        ]
         lines = [
-            r"\begin{table*}[t]",
+            rf"\begin{{{env}}}[t]",
             r"\centering",
-            rf"\caption{{{esc(self.caption)}}}",
-            rf"\label{{{self.label}}}",
-            r"\resizebox{\textwidth}{!}{%",
+            size,
+            rf"\caption{{{esc(t.full_caption())}}}",
+            rf"\label{{{t.label}}}",
             rf"\begin{{tabular}}{{{spec}}}",
             r"\toprule",
-            " & ".join(esc(h) for h in self.header) + r" \\",
+            " & ".join(head) + r" \\",
             r"\midrule",
         ]
         lines += [" & ".join(row) + r" \\" for row in cells]
-        lines += [r"\bottomrule", r"\end{tabular}}", r"\end{table*}"]
+        lines += [r"\bottomrule", r"\end{tabular}", rf"\end{{{env}}}"]
         return "\n".join(lines) + "\n"
 
 
-def latex_document(tables: list[Table]) -> str:
-    """summary.tex: the tables, after a comment naming the packages they need."""
+def _header_lines(header: str) -> list[str]:
+    """A header as lines of at most 14 characters, its [unit] on a line of its own."""
+    name, bracket, unit = header.partition(" [")
+    lines = textwrap.wrap(name, 14, break_on_hyphens=False) or [name]
+    return lines + ([bracket.strip() + unit] if bracket else [])
+
+
+def _layout(columns: list[list[str]]) -> tuple[str, str]:
+    """(font size command, float environment) for columns of cell texts: the larger font of
+    FONTS whose estimated width fits a page, in a table where it fits one column."""
+    chars = sum(max(len(c) for c in col) for col in columns)
+    for size, pt in FONTS:
+        width = chars * CHAR_EM * pt + 2 * TABCOLSEP_PT * len(columns)
+        if width <= COLUMN_PT:
+            return size, "table"
+        if width <= PAGE_PT:
+            break
+    return size, "table*"
+
+
+def unique_names(tables: list[Table]) -> list[Table]:
+    """tables with names made unique in order (a repeated name gets -2, -3, ...)."""
+    seen: dict[str, int] = {}
+    out = []
+    for t in tables:
+        seen[t.name] = seen.get(t.name, 0) + 1
+        out.append(t if seen[t.name] == 1 else replace(t, name=f"{t.name}-{seen[t.name]}"))
+    return out
+
+
+def latex_document(tables: list[Table], folder: str = "tables") -> str:
+    """summary.tex: an \\input of each table's file folder/NAME.tex, after a comment naming
+    the packages they need."""
     head = f"% Tables of scara-qp. Needs \\usepackage{{{','.join(LATEX_PACKAGES)}}}.\n"
-    return head + "\n".join(t.latex() for t in tables)
+    return head + "".join(f"\\input{{{folder}/{t.name}}}\n" for t in tables)
 
 
 def fmt(v: float) -> str:
-    """Three significant digits; integers plain; nan as a dash."""
+    """Three significant digits; integers plain; nan as DASH."""
     if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "-"
+        return DASH
     if float(v).is_integer() and abs(v) < 1e6:
         return str(int(v))
     return f"{v:.3g}"
 
 
-def unique_best(values: list[float], sense: str) -> int | None:
+def unique_best(
+    values: list[float], sense: str, eligible: Sequence[bool] | None = None
+) -> int | None:
     """The index of the best value (sense 'min' or 'max') when exactly one value shows it at
-    the digits fmt prints, else None (a tie, or nothing finite): only that cell is bold."""
+    the digits fmt prints, at least two values are finite and the best one is eligible (its
+    backend needed no fallback for it and ran steps), else None: only that cell is bold."""
     finite = [(k, v) for k, v in enumerate(values) if v is not None and not math.isnan(v)]
-    if not finite:
+    if len(finite) < 2:
         return None
     pick = min if sense == "min" else max
     best = fmt(pick(v for _, v in finite))
     winners = [k for k, v in finite if fmt(v) == best]
-    return winners[0] if len(winners) == 1 else None
+    if len(winners) != 1 or (eligible is not None and not eligible[winners[0]]):
+        return None
+    return winners[0]
 
 
 RANKED = ("solve_us_sgm", "primal_median", "dual_median", "guarded_violation_depth")
@@ -144,8 +250,13 @@ RANKED = ("solve_us_sgm", "primal_median", "dual_median", "guarded_violation_dep
 
 def _with_metrics(df: pd.DataFrame) -> pd.DataFrame:
     """df with every metric column the tables read (nan where absent: no run succeeded)."""
-    missing = [c for c in [*ACCURACY, *TIMING, *RANKED] if c not in df.columns]
+    missing = [c for c in [*ACCURACY, *TIMING, *RANKED, "steps"] if c not in df.columns]
     return df.reindex(columns=[*df.columns, *missing])
+
+
+def clean(fallbacks: pd.Series, steps: pd.Series) -> list[bool]:
+    """Per line: its runs ran steps and needed no fallback (a value it may be bold for)."""
+    return list((fallbacks.fillna(1) == 0) & (steps.fillna(0) > 0))
 
 
 def combine(df: pd.DataFrame) -> pd.DataFrame:
@@ -155,20 +266,25 @@ def combine(df: pd.DataFrame) -> pd.DataFrame:
     keys = ["scenario", "variant", "model", "backend", "profile"]
     df = _with_metrics(df)
     ok = df[(df["error"].fillna("") == "") & (df["population"].fillna("") == "")]
-    acc = ok[ok["repeat"] == 0].set_index(keys)[list(ACCURACY)]
+    acc = ok[ok["repeat"] == 0].set_index(keys)[[*ACCURACY, "steps"]]
     timing = ok[ok["timing_valid"].astype(bool)].groupby(keys)[list(TIMING)].median()
     return acc.join(timing, how="outer").reset_index()
 
 
 def comparison(df: pd.DataFrame, profile: str = "default") -> list[Table]:
-    """Per (scenario, model) in profile: one row per backend, every headline column, best bold."""
+    """Per (scenario, model) in profile: one row per backend, every headline column, best bold
+    (see unique_best; eligible: the accuracy run needed no fallback); the paper's LaTeX shows
+    PAPER_COLUMNS. Named scenario-model[-variant] (tab:grid9-capsules)."""
     lines = combine(df)
     lines = lines[lines["profile"] == profile]
     columns = ACCURACY | TIMING
     tables = []
     for (scen, variant, model), part in lines.groupby(["scenario", "variant", "model"], sort=False):
         rows, bold = [], set()
-        best = {c: unique_best(list(part[c] * columns[c][1]), columns[c][2]) for c in columns}
+        eligible = clean(part["fallbacks"], part["steps"])
+        best = {
+            c: unique_best(list(part[c] * columns[c][1]), columns[c][2], eligible) for c in columns
+        }
         for r, (_, line) in enumerate(part.iterrows()):
             row = [line["backend"]]
             for k, (c, (_, scale, _sense)) in enumerate(columns.items(), start=1):
@@ -179,7 +295,11 @@ def comparison(df: pd.DataFrame, profile: str = "default") -> list[Table]:
             rows.append(row)
         header = ["backend"] + [label for label, _, _ in columns.values()]
         caption = ", ".join(filter(None, [scen, f"{model} model", f"{profile} settings", variant]))
-        tables.append(Table(caption, header, rows, bold))
+        caption += "; bold: the one best value of a column, of a backend that needed no fallback"
+        name = "-".join(filter(None, [slug(scen), model, slug(variant)]))
+        tables.append(
+            Table(caption, header, rows, bold, name, ["backend", *columns], PAPER_COLUMNS)
+        )
     return tables
 
 
@@ -231,6 +351,7 @@ def ranking(df: pd.DataFrame, profile: str) -> Table:
         stats.append(
             {
                 "backend": backend,
+                "clean": len(a) > 0 and all(clean(a["fallbacks"], a["steps"])),
                 "success": float(success.mean()) if success.size else math.nan,
                 "time": shifted_geomean(times, shift["time"]),
                 "primal": shifted_geomean(a["primal_median"].to_numpy(float), shift["primal"]),
@@ -246,7 +367,7 @@ def ranking(df: pd.DataFrame, profile: str) -> Table:
         rows.append(
             [
                 s["backend"],
-                f"{100 * s['success']:.1f}%",
+                DASH if math.isnan(s["success"]) else f"{100 * s['success']:.1f}%",
                 fmt(s["time"]),
                 fmt(rel["time"]),
                 fmt(rel["primal"]),
@@ -254,17 +375,20 @@ def ranking(df: pd.DataFrame, profile: str) -> Table:
             ]
         )
     bold = set()
+    eligible = [s["clean"] for s in order]
     for k, key in ((3, "time"), (4, "primal"), (5, "dual")):
-        winner = unique_best([rel[key] for rel in rels], "min")
+        winner = unique_best([rel[key] for rel in rels], "min", eligible)
         if winner is not None:
             bold.add((winner, k))
     header = ["backend", "success", "solve sgm [µs]", "time (rel.)", "primal (rel.)", "dual (rel.)"]
+    keys = ["backend", "success", "solve_sgm", "time", "primal", "dual"]
     caption = (
         f"Ranking, {profile} settings, over the {len(common)} instances every ranked backend ran "
-        f"(shifted geometric means relative to the best, 1 = best; shifts: {SHIFT_US:g} us for "
+        f"(shifted geometric means relative to the best, 1 = best, bold where one backend that "
+        f"needed no fallback is best; shifts: {SHIFT_US:g} µs for "
         f"time, {CHECK_TOL[profile]:g} for residuals; success: share of steps solved to "
         f"{CHECK_TOL[profile]:g} without fallback, a run that raised or went below d0 - "
         f"{1e3 * SAFETY_TOL:g} mm counts 0)"
         + (f"; not ranked (option variants, fewer runs): {', '.join(left_out)}" if left_out else "")
     )
-    return Table(caption, header, rows, bold)
+    return Table(caption, header, rows, bold, f"ranking-{profile}", keys, tuple(keys))

@@ -105,13 +105,22 @@ def performance_profile(times: np.ndarray, taus: np.ndarray) -> np.ndarray:
     return (ratio[:, :, None] <= np.asarray(taus)[None, None, :]).mean(axis=0)
 
 
-def pareto_front(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """(K,) bool: points not dominated when both x and y are to be small (a point is dominated
-    when another is no worse in both and better in one). Non-finite points are never on it."""
+def pareto_front(x: np.ndarray, y: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+    """(K,) bool: points not dominated when both x and y are to be small. A point is dominated
+    when another is no worse in both and better in one, where values within rtol of each other
+    (relative to the larger magnitude) count as equal: a difference below the metrics'
+    precision neither puts a point on the front nor takes it off. Non-finite points are never
+    on it."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     ok = np.isfinite(x) & np.isfinite(y)
     front = ok.copy()
+
+    def better(v: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(no worse than v[k], better than v[k]) of every v, beyond the tolerance."""
+        tol = rtol * np.maximum(np.abs(v), abs(v[k]))
+        return v <= v[k] + tol, v < v[k] - tol
+
     for k in np.flatnonzero(ok):
-        others = ok & (x <= x[k]) & (y <= y[k]) & ((x < x[k]) | (y < y[k]))
-        front[k] = not others.any()
+        (x_ok, x_better), (y_ok, y_better) = better(x, k), better(y, k)
+        front[k] = not (ok & x_ok & y_ok & (x_better | y_better)).any()
     return front

@@ -1,4 +1,4 @@
-"""The `scara-qp` command line: run, dump-qps, list, bench, generate, animate."""
+"""The `scara-qp` command line: run, dump-qps, list, bench, report, generate, animate."""
 
 from __future__ import annotations
 
@@ -16,10 +16,10 @@ from .study.integrity import MARKER, check_owned, locked
 
 RUN_FILES = ("trace.csv", "steps.csv", "summary.json")  # what run --out writes
 BENCH_FILES = (
-    "summary.csv", "summary.md", "summary.tex", "environment.json", "README.md",
+    "summary.csv", "summary.md", "summary.tex", "environment.json", "report.json", "README.md",
     "population.csv", "population_runs.csv", MARKER,
 )  # fmt: skip
-BENCH_FOLDERS = ("figures", "runs")
+BENCH_FOLDERS = ("figures", "runs", "tables")
 EXIT_USER_ERROR = 2
 EXIT_FAILED_RUNS = 3  # bench finished, but some runs failed (their rows say why)
 
@@ -156,7 +156,6 @@ def backends_markdown() -> str:
 def cmd_bench(args: argparse.Namespace) -> int:
     from .study.environment import environment
     from .study.harness import run_sweep
-    from .study.plots import FORMATS as FIGURE_FORMATS
     from .study.publish import write_report
     from .study.sweep import read_sweep
 
@@ -165,11 +164,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .study.distributed import require_dask
 
         require_dask()
-    formats = tuple(args.format.split(","))
-    if not set(formats) <= set(FIGURE_FORMATS):
-        raise ConfigError(
-            "--format", args.format, f"comma-separated, of {', '.join(FIGURE_FORMATS)}"
-        )
+    formats = _formats(args.format)
     if args.workers < 1:
         raise ConfigError("--workers", str(args.workers), "must be a positive integer")
     if args.scheduler is not None:
@@ -199,6 +194,30 @@ def cmd_bench(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED_RUNS
+    return 0
+
+
+def _formats(text: str) -> tuple[str, ...]:
+    """--format: comma-separated figure formats."""
+    from .plots import FORMATS as FIGURE_FORMATS
+
+    formats = tuple(text.split(","))
+    if not set(formats) <= set(FIGURE_FORMATS):
+        raise ConfigError("--format", text, f"comma-separated, of {', '.join(FIGURE_FORMATS)}")
+    return formats
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .publish import rerender
+
+    out = Path(args.results)
+    formats = _formats(args.format)
+    columns = [c for c in args.columns.split(",") if c] if args.columns else None
+    if not (out / MARKER).is_file():
+        raise ConfigError(args.results, "", "not a results folder written by scara-qp bench")
+    with locked(out):
+        rerender(out, formats, columns)
+    print(f"tables, population statistics and figures of {out} written again")
     return 0
 
 
@@ -310,6 +329,21 @@ def parser() -> argparse.ArgumentParser:
         help="figure formats, comma-separated, of png, pdf, svg (default png,pdf)",
     )
     p.set_defaults(func=cmd_bench)
+    p = sub.add_parser(
+        "report", help="write a results folder's tables and figures again, simulating nothing"
+    )
+    p.add_argument("results", help="a results folder written by scara-qp bench")
+    p.add_argument(
+        "--format",
+        default="png,pdf",
+        help="figure formats, comma-separated, of png, pdf, svg (default png,pdf)",
+    )
+    p.add_argument(
+        "--columns",
+        help="the columns of the LaTeX tables, comma-separated keys (e.g. tracking_rms,"
+        "solve_us_median; default: each table's paper set); summary.md keeps every column",
+    )
+    p.set_defaults(func=cmd_report)
     p = sub.add_parser("generate", help="write a generated scenario as a scenario TOML file")
     p.add_argument("family", help="line-N, grid-N or random-N[:seed=S] (or any scenario name)")
     p.add_argument("--out", required=True, help="the .toml file to write")

@@ -122,7 +122,7 @@ def test_summary_csv_metric_values(summary: pd.DataFrame) -> None:
 
 def test_summary_md_tables(bench: tuple[Path, Path, str]) -> None:
     text = (bench[1] / "summary.md").read_text()
-    assert "**paper-encounter, points model, default settings**" in text
+    assert "**paper-encounter, points model, default settings;" in text
     assert "**Ranking, default settings" in text and "**Ranking, high settings" in text
     # the comparison table: one row per backend; some cell bold beyond the captions
     for b in BACKENDS:
@@ -133,14 +133,61 @@ def test_summary_md_tables(bench: tuple[Path, Path, str]) -> None:
 
 
 def test_summary_tex_booktabs(bench: tuple[Path, Path, str]) -> None:
-    text = (bench[1] / "summary.tex").read_text()
-    n_tables = 1 + len(PROFILES)  # one comparison, one ranking per profile
-    for cmd in (r"\begin{table*}", r"\label{tab:", r"\toprule", r"\bottomrule", r"\end{tabular}"):
-        assert text.count(cmd) == n_tables, cmd
-    assert r"\textbf{" in text
-    assert "paper-encounter, points model, default settings" in text
-    # underscores are escaped: LaTeX would reject a bare one outside math
-    assert not re.search(r"(?<!\\)_", text)
+    out = bench[1]
+    summary = (out / "summary.tex").read_text()
+    names = re.findall(r"^\\input\{tables/([a-z0-9-]+)\}$", summary, flags=re.MULTILINE)
+    assert names == ["paperencounter-points", "ranking-default", "ranking-high"]
+    texts = [(out / "tables" / f"{n}.tex").read_text() for n in names]
+    for name, text in zip(names, texts, strict=True):
+        for cmd in (r"\label{tab:" + name + "}", r"\toprule", r"\bottomrule", r"\end{tabular}"):
+            assert text.count(cmd) == 1, (name, cmd)
+        assert "resizebox" not in text and "nan" not in text
+        assert not re.search(r"(?<!\\)_", text)  # LaTeX would reject a bare one outside math
+        csv = (out / "tables" / f"{name}.csv").read_text().splitlines()
+        assert csv[0].startswith("backend,")  # the full table beside it
+    assert r"\textbf{" in texts[0]
+    assert "paper-encounter, points model, default settings" in texts[0]
+
+
+def test_report_rebuilds_the_same_tables(bench: tuple[Path, Path, str]) -> None:
+    """`scara-qp report` on the finished sweep: byte-identical tables, population files and
+    README, the same set of figure files, nothing simulated (summary.csv and runs/ as they
+    were)."""
+    out = bench[1]
+    files = ["summary.md", "summary.tex", "README.md", "summary.csv", "report.json"]
+    files += sorted(str(p.relative_to(out)) for p in (out / "tables").iterdir())
+    before = {f: (out / f).read_bytes() for f in files}
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    runs = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
+    for f in (out / "figures").iterdir():
+        f.unlink()
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["report", str(out)]) == 0
+    assert {f: (out / f).read_bytes() for f in files} == before
+    assert sorted(p.name for p in (out / "figures").iterdir()) == figures
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()} == runs
+
+
+def test_report_columns_and_bad_input(
+    bench: tuple[Path, Path, str], tmp_path: Path, capsys
+) -> None:
+    out = bench[1]
+    assert main(["report", str(tmp_path)]) == 2  # not a results folder
+    assert "not a results folder" in capsys.readouterr().err
+    before = (out / "tables" / "paperencounter-points.tex").read_bytes()
+    assert main(["report", str(out), "--columns", "tracking_rms,bogus"]) == 2
+    assert "bogus" in capsys.readouterr().err
+    assert (out / "tables" / "paperencounter-points.tex").read_bytes() == before
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["report", str(out), "--columns", "opt_error_max"]) == 0
+        tex = (out / "tables" / "paperencounter-points.tex").read_text()
+        assert "max opt. error" in tex and "tracking RMS" not in tex
+        assert "tracking RMS" in (out / "summary.md").read_text()  # every column still
+    finally:
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["report", str(out)]) == 0
+    assert (out / "tables" / "paperencounter-points.tex").read_bytes() == before
 
 
 def test_environment_json(bench: tuple[Path, Path, str]) -> None:

@@ -1,7 +1,9 @@
-"""Tables for a paper: bold marks the one better value of each column; summary.tex compiles."""
+"""Tables for a paper: bold marks the one better value of each column, of a backend that needed
+no fallback; short labels, one unit notation, no nan; each table fits a two-column paper."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -9,15 +11,22 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from scara_qp.study import population
+from scara_qp.study.harness import read_results
 from scara_qp.study.report import (
     ACCURACY,
+    DASH,
+    DASH_NOTE,
     LATEX_PACKAGES,
+    PAPER_COLUMNS,
     TIMING,
     Table,
     comparison,
     latex_document,
     latex_escape,
     ranking,
+    unique_best,
+    unique_names,
 )
 
 # Per metric a better and a worse value, by the metric's sense (min or max is better).
@@ -51,7 +60,7 @@ def runs(good: str = "good", bad: str = "bad", tie: str | None = None) -> pd.Dat
             row |= {"repeat": repeat, "error": "", "timing_valid": repeat == 1}
             # one named scenario as run, safe (the fields that tell runs and instances apart)
             row |= {"variant": "", "population": "", "duration": 10.0, "quick": False}
-            row |= {"digest": "d", "guarded_violation_depth": 0.0}
+            row |= {"digest": "d", "guarded_violation_depth": 0.0, "steps": 100}
             row |= {k: v[0] if k == tie else v[pick] for k, v in BETTER.items()}
             rows.append(row)
     return pd.DataFrame(rows)
@@ -90,38 +99,168 @@ def test_ranking_bolds_the_unique_best() -> None:
 def test_latex_structure() -> None:
     (table,) = comparison(runs())
     tex = table.latex()
-    assert tex.startswith("\\begin{table*}") and tex.rstrip().endswith("\\end{table*}")
-    assert "\\label{tab:s-points-model-default-settings}" in tex
-    assert "\\resizebox{\\textwidth}{!}{%" in tex
+    assert re.fullmatch(r"\\begin\{(table\*?)\}.*\\end\{\1\}\n", tex, flags=re.DOTALL)
+    assert "\\label{tab:s-points}" in tex and "resizebox" not in tex
     body = tex.split("\\midrule")[1].split("\\bottomrule")[0].strip().splitlines()
     assert len(body) == 2
-    assert all(line.count(" & ") == len(table.header) - 1 for line in body)
-    assert body[1].count("\\textbf{") == len(table.header) - 1 and "\\textbf" not in body[0]
+    shown = table.select()  # the paper's columns
+    assert shown.header[1:] == [(ACCURACY | TIMING)[k][0] for k in PAPER_COLUMNS]
+    assert all(line.count(" & ") == len(shown.header) - 1 for line in body)
+    assert body[1].count("\\textbf{") == len(shown.header) - 1 and "\\textbf" not in body[0]
     assert "[$\\mu$s]" in tex and "us]" not in tex.replace("$\\mu$s]", "")
     assert latex_escape("c < d0 & 5% of a_b #1") == r"c $<$ d0 \& 5\% of a\_b \#1"
+    full = table.markdown()  # every column stays in the Markdown
+    assert all(label in full for label, _, _ in (ACCURACY | TIMING).values())
 
 
-def _document(tables: list[Table]) -> str:
-    return (
-        "\\documentclass{article}\n"
-        f"\\usepackage{{{','.join(LATEX_PACKAGES)}}}\n"
-        "\\begin{document}\n" + latex_document(tables) + "\\end{document}\n"
-    )
+def test_select_columns() -> None:
+    (table,) = comparison(runs())
+    picked = table.select(["opt_error_max", "solve_us_median"])
+    assert picked.header == ["backend", "max opt. error", "solve med. [µs]"]
+    assert picked.bold == {(1, 1), (1, 2)}
+    assert table.select(["no_such_column"]).header == table.header  # nothing named: all
 
 
-@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
-def test_summary_tex_compiles(tmp_path: Path) -> None:
+def test_short_unique_labels() -> None:
     df = runs()
     tables = comparison(df) + [ranking(df, "default")]
-    (tmp_path / "doc.tex").write_text(_document(tables))
+    assert [t.label for t in tables] == ["tab:s-points", "tab:ranking-default"]
+    grid = df.assign(scenario="grid-9", model="capsules")
+    (table,) = comparison(grid)
+    assert table.label == "tab:grid9-capsules"
+    twice = unique_names([table, table, table])
+    assert [t.name for t in twice] == ["grid9-capsules", "grid9-capsules-2", "grid9-capsules-3"]
+
+
+def test_no_nan_cells_a_dash_explained() -> None:
+    """A backend whose run failed has no metrics: dashes, and the caption says what they mean."""
+    df = runs()
+    df.loc[df["backend"] == "bad", [*ACCURACY, *TIMING]] = float("nan")
+    (table,) = comparison(df)
+    cells = [c for row in table.rows for c in row]
+    assert "nan" not in " ".join(cells).lower() and DASH in cells
+    assert DASH_NOTE in table.markdown() and "no value" in table.latex()
+    assert DASH_NOTE not in comparison(runs())[0].markdown()
+
+
+def test_no_bold_for_a_backend_that_fell_back() -> None:
+    """The better backend needed fallbacks: none of its cells is bold (not even where it is
+    best), and the other backend is not bold in its place."""
+    df = runs()
+    df.loc[df["backend"] == "good", "fallbacks"] = 7
+    (table,) = comparison(df)
+    assert table.bold == set()
+    assert not ranking(df, "default").bold
+
+
+def test_no_bold_with_one_backend_or_none_that_ran() -> None:
+    df = runs()
+    (alone,) = comparison(df[df["backend"] == "good"])
+    assert alone.bold == set()
+    assert ranking(df[df["backend"] == "good"], "default").bold == set()
+    df.loc[df["backend"] == "good", "steps"] = 0  # ran no step
+    assert comparison(df)[0].bold == set()
+
+
+def test_unique_best_rules() -> None:
+    assert unique_best([1.0, 2.0], "min") == 0
+    assert unique_best([1.0], "min") is None  # one value: nothing to compare
+    assert unique_best([1.0, float("nan")], "min") is None
+    assert unique_best([1.0, 1.0001], "min") is None  # a tie at the digits shown
+    assert unique_best([1.0, 2.0], "min", [False, True]) is None  # the best fell back
+
+
+TEXWIDTH_IN, COLUMNWIDTH_IN = 7.16, 3.5  # IEEEtran's two-column page
+
+
+def paper_document(bodies: list[str]) -> str:
+    """A two-column 10 pt paper holding the tables: IEEEtran where TeX has it, else article
+    with IEEEtran's text and column widths. \\tracingoutput writes every character's font
+    into the log."""
+    ieee = (
+        shutil.which("kpsewhich")
+        and subprocess.run(
+            ["kpsewhich", "IEEEtran.cls"], capture_output=True, text=True
+        ).stdout.strip()
+    )
+    if ieee:
+        head = "\\documentclass[conference]{IEEEtran}\n"
+    else:
+        head = (
+            "\\documentclass[10pt,twocolumn]{article}\n"
+            f"\\setlength{{\\textwidth}}{{{TEXWIDTH_IN}in}}\n"
+            f"\\setlength{{\\columnsep}}{{{TEXWIDTH_IN - 2 * COLUMNWIDTH_IN:.2f}in}}\n"
+            f"\\setlength{{\\columnwidth}}{{{COLUMNWIDTH_IN}in}}\n"
+            "\\setlength{\\oddsidemargin}{-0.3in}\\setlength{\\evensidemargin}{-0.3in}\n"
+        )
+    head += f"\\usepackage{{{','.join(LATEX_PACKAGES)}}}\n"
+    head += "\\showboxdepth=100 \\showboxbreadth=100000 \\tracingoutput=1 \\tracingonline=0\n"
+    text = "\n\\clearpage\n".join(bodies)
+    return head + "\\begin{document}\nText.\n" + text + "\n\\end{document}\n"
+
+
+FONT = re.compile(r"\\(?:OT1|T1|OML|OMS|OMX|TS1|U)/[a-zA-Z0-9]+/[a-z]+/[a-z]+/([\d.]+)")
+
+
+def compile_log(tmp_path: Path, bodies: list[str]) -> str:
+    """pdflatex's log of a paper holding bodies (LaTeX floats); fails on an error."""
+    (tmp_path / "paper.tex").write_text(paper_document(bodies))
     done = subprocess.run(
-        ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "doc.tex"],
+        ["pdflatex", "-interaction=nonstopmode", "-halt-on-error", "paper.tex"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert done.returncode == 0, done.stdout[-3000:]
-    log = (tmp_path / "doc.log").read_text(errors="replace")
+    log = (tmp_path / "paper.log").read_text(errors="replace")
     assert "Missing character" not in log and "Undefined control sequence" not in log
-    assert (tmp_path / "doc.pdf").stat().st_size > 0
+    return log
+
+
+def layout_problems(log: str) -> list[str]:
+    """What pdflatex's log says is wrong with the page: overfull boxes, and every font size
+    under 7 pt."""
+    sizes = {float(m) for m in FONT.findall(log)}
+    assert sizes, "no fonts in the log: \\tracingoutput did not run"
+    out = re.findall(r"^Overfull \\[hv]box.*$", log, flags=re.MULTILINE)
+    return out + [f"font at {s:g} pt" for s in sorted(sizes) if s < 7]
+
+
+def committed_tables() -> list[Table]:
+    """Every table of the committed results/ (all backends, populations, long captions)."""
+    path = Path(__file__).resolve().parent.parent / "results" / "summary.csv"
+    if not path.is_file():
+        pytest.skip("no committed results/summary.csv")
+    df = read_results(path)
+    profiles = list(dict.fromkeys(df["profile"]))
+    stat = population.statistics(population.per_run(df))
+    return unique_names(
+        comparison(df) + [ranking(df, p) for p in profiles] + population.tables(stat)
+    )
+
+
+@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
+def test_every_table_fits_a_two_column_paper(tmp_path: Path) -> None:
+    """Each table of the committed results, as tables/NAME.tex holds it, in a two-column
+    paper: nothing overfull, no font under 7 pt; and the check sees a table that is too wide."""
+    tables = committed_tables()
+    assert len(tables) >= 5
+    log = compile_log(tmp_path, [t.latex() for t in tables])
+    assert layout_problems(log) == []
+    wide = Table("too wide", [f"column {k} [mm]" for k in range(30)], [["1.23e-05"] * 30], set())
+    assert any("Overfull" in p for p in layout_problems(compile_log(tmp_path, [wide.latex()])))
+
+
+@pytest.mark.skipif(shutil.which("pdflatex") is None, reason="pdflatex not installed")
+def test_summary_tex_inputs_every_table(tmp_path: Path) -> None:
+    df = runs()
+    tables = comparison(df) + [ranking(df, "default")]
+    for t in tables:
+        (tmp_path / "tables").mkdir(exist_ok=True)
+        (tmp_path / "tables" / f"{t.name}.tex").write_text(t.latex())
+    summary = latex_document(tables)
+    assert summary.count("\\input{tables/") == len(tables)
+    log = compile_log(tmp_path, [summary])
+    assert layout_problems(log) == []
+    assert (tmp_path / "paper.pdf").stat().st_size > 0

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..core.errors import ConfigError
+from ..core.errors import ConfigError, ScaraQPError
 from ..model.scenario import validate
 from .metrics import per_robot_tracking, summarize
 from .simulate import FALLBACKS, Trace
@@ -265,43 +265,71 @@ def parquet_frame(data: dict[str, np.ndarray], sc) -> pd.DataFrame:
     )
 
 
-def save_trace(trace: Trace, path: Path) -> None:
-    """The arrays the figures need (float32), for redrawing without re-simulating."""
+TRACE_FORMAT = 2  # the layout of save_trace's files (load_trace refuses another)
+
+
+def save_trace(trace: Trace, path: Path, timing: bool = False) -> None:
+    """The arrays the figures draw, for redrawing without re-simulating (npz, float32): joint
+    angles q, the min point distance and link clearance and the max multiplier; timing: only
+    the solve times [us] (what the runtime figure takes of a timing run). t and r_d(t) are not
+    stored: load_trace recomputes them exactly from the scenario."""
+    data = {"solve_us": trace.solve_ns / 1e3} if timing else {
+        "q": trace.q,
+        "min_point_distance": trace.min_point_distance,
+        "min_link_clearance": trace.min_link_clearance,
+        "max_multiplier": trace.max_multiplier,
+    }  # fmt: skip
     buf = io.BytesIO()
     np.savez_compressed(
         buf,
-        t=trace.t,
-        q=trace.q.astype(np.float32),
-        ee=trace.ee.astype(np.float32),
-        ref=trace.ref.astype(np.float32),
-        solve_us=(trace.solve_ns / 1e3).astype(np.float32),
-        min_point_distance=trace.min_point_distance,
-        min_link_clearance=trace.min_link_clearance,
-        max_multiplier=trace.max_multiplier.astype(np.float32),
-        scenario=trace.scenario.to_toml(),
-        backend=trace.backend,
+        format=np.array(TRACE_FORMAT),
+        steps=np.array(trace.n_steps),
+        scenario=np.array(trace.scenario.to_toml()),
+        backend=np.array(trace.backend),
+        **{k: v.astype(np.float32) for k, v in data.items()},
     )
     atomic_write(path, buf.getvalue())
 
 
+def trace_bound(n_robots: int, steps: int, timing: bool = False) -> int:
+    """[bytes] an upper bound on the size of save_trace's file of a run: 4 bytes per stored
+    value (deflate does not grow them) and 4 KiB for the scenario, names and zip headers."""
+    return 4 * steps * (1 if timing else 2 * n_robots + 3) + 4096
+
+
 def load_trace(path: Path) -> Trace:
-    """A Trace rebuilt from save_trace's file: the plotted fields; the others are nan."""
-    with np.load(path, allow_pickle=False) as z:
-        data = {k: z[k] for k in z.files}
-    sc = validate(tomllib.loads(str(data["scenario"])), str(path))
-    S = data["t"].shape[0]
+    """A Trace rebuilt from save_trace's file: the stored fields, t = k dt and r_d(t) from the
+    scenario, the end effectors from q (float32 q puts them within 2e-7 m); the others nan or
+    0. Raises ScaraQPError for a file of another layout or an unreadable one."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+        if int(data.get("format", 0)) != TRACE_FORMAT:
+            raise ValueError(f"layout {int(data.get('format', 0))}, not {TRACE_FORMAT}")
+        sc = validate(tomllib.loads(str(data["scenario"])), str(path))
+        S = int(data["steps"])
+    except (OSError, ValueError, KeyError, tomllib.TOMLDecodeError) as e:
+        raise ScaraQPError(f"{path}: not a trace save_trace wrote ({e})") from None
     nan = np.full(S, np.nan)
     zeros = np.zeros(S, dtype=np.int64)
+    t = np.arange(S) * sc.dt
+    q = data["q"].astype(float) if "q" in data else np.full((S, sc.n_robots, 2), np.nan)
+    ee = np.stack([sc.arms.forward(qk).end_effector for qk in q]) if "q" in data else q
+    solve = data.get("solve_us")
+
+    def stored(key: str) -> np.ndarray:
+        return data[key].astype(float) if key in data else nan
+
     return Trace(
         scenario=sc,
         backend=str(data["backend"]),
-        t=data["t"],
-        q=data["q"].astype(float),
+        t=t,
+        q=q,
         dq=np.full((S, 2 * sc.n_robots), np.nan),
-        ee=data["ee"].astype(float),
-        ref=data["ref"].astype(float),
+        ee=ee,
+        ref=sc.trajectories(t)[0],
         build_ns=zeros,
-        solve_ns=(data["solve_us"] * 1e3).astype(np.int64),
+        solve_ns=zeros if solve is None else np.round(solve.astype(float) * 1e3).astype(np.int64),
         step_ns=zeros,
         solver_time=nan,
         status=np.full(S, "", dtype=object),
@@ -309,10 +337,10 @@ def load_trace(path: Path) -> Trace:
         iterations=zeros,
         rows=zeros,
         active=zeros,
-        min_point_distance=data["min_point_distance"],
-        min_link_clearance=data["min_link_clearance"],
+        min_point_distance=stored("min_point_distance"),
+        min_link_clearance=stored("min_link_clearance"),
         max_violation=nan,
-        max_multiplier=data["max_multiplier"].astype(float),
+        max_multiplier=stored("max_multiplier"),
         primal=nan,
         dual=nan,
         gap=nan,

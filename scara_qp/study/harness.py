@@ -102,8 +102,8 @@ def execute(
         "solve_us_sgm": shifted_geomean(trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US),
         "eps_applied": "eps" in backend.options,
     }
-    if keep_dir is not None and not task.population:  # population runs: their rows suffice
-        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))
+    if keep_dir is not None and task.drawn:  # the figures' runs: their traces (compact)
+        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"), timing=not task.accuracy)
     return row
 
 

@@ -35,7 +35,9 @@ from .style import SMALL_PT, Width, styled
 DPI = 200  # [dots/in] of raster formats
 FORMATS = ("png", "pdf", "svg")
 DEFAULT_FORMATS = ("png", "pdf")
-ERROR_FLOOR = 1e-7  # [m] tracking errors are clipped to this on log axes
+# [m] tracking errors are clipped to this on log axes: 5x what the float32 joint angles of a
+# kept trace (outputs.save_trace) change in the end effectors
+ERROR_FLOOR = 1e-6
 SNAPSHOTS = 4  # evenly spaced steps (the last dropped) at which the paths panel draws arms
 MARGIN_LINEAR = 1 / 30  # the distance panels' symlog axis is linear within d0 / 30 of d0
 

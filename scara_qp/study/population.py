@@ -91,7 +91,7 @@ def _cell(line: pd.Series, name: str, scale: float = 1.0, percent: bool = False)
 
 
 HEADER = [
-    "backend", "runs", "safe", "links >= d0", "depth med. [mm]", "depth max [mm]",
+    "backend", "runs", "safe", "links ≥ d0", "depth med. [mm]", "depth max [mm]",
     "tracking RMS med. [mm] (IQR)", "solve med. [µs]", "solve p99 [µs]", "step med. [µs]",
     "step max [µs]", "fallback steps", "active steps",
 ]  # fmt: skip
@@ -141,7 +141,7 @@ def tables(stat: pd.DataFrame) -> list[Table]:
         where = ", ".join(filter(None, [pop, model + " model", f"{profile} settings", variant]))
         caption = (
             f"Population: {where}. Value [95% bootstrap CI] over runs; safe: the guarded "
-            f"distance never below d0 - {1e3 * SAFETY_TOL:g} mm; links >= d0: the true link "
+            f"distance never below d0 - {1e3 * SAFETY_TOL:g} mm; links ≥ d0: the true link "
             "clearance likewise; depth: d0 minus the closest guarded approach (0 when safe); "
             "times: medians over timed runs of each run's median / p99"
         )

@@ -1,20 +1,27 @@
-"""Everything `scara-qp bench` writes next to summary.csv: tables, figures, environment, README."""
+"""Everything `scara-qp bench` writes next to summary.csv: tables, figures, environment, README;
+and `scara-qp report`, which writes them again from summary.csv, the kept traces (runs/) and
+report.json, without simulating."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from ..core.errors import ConfigError, ScaraQPError
 from ..simulation.metrics import WARMUP_STEPS
 from ..simulation.outputs import atomic_write, load_trace
 from ..simulation.simulate import Trace
 from . import plots, population, population_plots
-from .report import comparison, latex_document, ranking
-from .sweep import Sweep, run_file, run_key
+from .harness import read_results
+from .report import Table, comparison, latex_document, ranking, unique_names
+from .sweep import Sweep, drawn, run_file, run_key
+
+TRACE_BUDGET_MB = 25.0  # [MB] the traces make bench keeps of the default sweep (runs/)
 
 README_HEAD = """# Results
 
@@ -57,9 +64,9 @@ def figures(
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     made: list[Path] = []
-    ok = df[(df["error"].fillna("") == "") & (df["profile"] == "default")]
+    ok = df[df["error"].fillna("") == ""]
     # figures of named scenarios as written (grid points and populations: their own figures)
-    ok = ok[(ok["variant"] == "") & (ok["population"] == "")]
+    ok = ok[[drawn(r) for r in ok.to_dict("records")]]
     for (scen, model), part in ok.groupby(["scenario", "model"], sort=False):
         traces: dict[str, Trace] = {}
         for backend, rows in part[part["repeat"] == 0].groupby("backend", sort=False):
@@ -135,31 +142,74 @@ def write_report(
     env: dict[str, Any],
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
 ) -> None:
-    """summary.md, summary.tex, population.csv, population_runs.csv, environment.json,
-    figures/ (in formats) and README.md in out."""
+    """summary.md, summary.tex and tables/, population.csv, population_runs.csv,
+    environment.json, report.json (what the README says of the sweep), figures/ (in formats)
+    and README.md in out, for the rows df of out/summary.csv (drawn as read back from it)."""
+    context = {
+        "mode": f"sweep {sweep.name}" + (", --quick" if env.get("quick") else ""),
+        "timing_repeats": sweep.repeats - 1,
+        "what_ran": _provenance(df, sweep),
+    }
+    atomic_write(out / "environment.json", json.dumps(env, indent=2) + "\n")
+    atomic_write(out / "report.json", json.dumps(context, indent=2) + "\n")
+    # from summary.csv as written (10 digits), as `scara-qp report` reads it: the same bytes
+    render(read_results(out / "summary.csv"), out, env, context, formats)
+
+
+REPORT_FILES = ("summary.csv", "environment.json", "report.json")  # what `report` reads
+
+
+def rerender(
+    out: Path,
+    formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
+    columns: Sequence[str] | None = None,
+) -> None:
+    """Write out's tables, population statistics, figures and README.md again from its
+    summary.csv, environment.json, report.json and runs/ (what bench wrote), simulating
+    nothing; columns: the paper tables' columns (report.py's keys; None: each table's own)."""
+    missing = [f for f in REPORT_FILES if not (out / f).is_file()]
+    if missing:
+        raise ScaraQPError(
+            f"{out}: no {', '.join(missing)}: not a folder scara-qp bench finished writing"
+        )
+    try:
+        env = json.loads((out / "environment.json").read_text())
+        context = json.loads((out / "report.json").read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ScaraQPError(f"{out}: environment.json or report.json unreadable ({e})") from None
+    render(read_results(out / "summary.csv"), out, env, context, formats, columns)
+
+
+def render(
+    df: pd.DataFrame,
+    out: Path,
+    env: dict[str, Any],
+    context: dict[str, Any],
+    formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
+    columns: Sequence[str] | None = None,
+) -> None:
+    """Every table (summary.md, summary.tex, tables/NAME.tex and .csv), the population
+    statistics, the figures and README.md, from the rows df and the kept traces in out/runs."""
     profiles = list(dict.fromkeys(df["profile"]))
     tables = comparison(df, "default") + [ranking(df, p) for p in profiles]
     runs = population.per_run(df)
     stat = population.statistics(runs) if len(runs) else pd.DataFrame()
-    pop_tables = population.tables(stat) if len(stat) else []
-    tables += pop_tables
-    atomic_write(out / "summary.md", "\n".join(t.markdown() for t in tables))
-    atomic_write(out / "summary.tex", latex_document(tables))
+    tables = unique_names(tables + (population.tables(stat) if len(stat) else []))
+    write_tables(tables, out, columns)
     if len(runs):
         atomic_write(out / "population_runs.csv", runs.to_csv(index=False, float_format="%.10g"))
         atomic_write(out / "population.csv", stat.to_csv(index=False, float_format="%.10g"))
-    atomic_write(out / "environment.json", json.dumps(env, indent=2) + "\n")
     made = figures(df, out, per_backend=not env.get("quick"), formats=formats)
     made += population_figures(stat, runs, out, formats) if len(stat) else []
     head = README_HEAD.format(
-        mode=f"sweep {sweep.name}" + (", --quick" if env.get("quick") else ""),
+        mode=context["mode"],
         commit=env.get("commit"),
         dirty=" (with uncommitted changes)" if env.get("dirty") else "",
         date=env["date"],
         cpu=env["cpu"],
         cores=env["cores"],
         python=env["python"],
-        timing_repeats=sweep.repeats - 1,
+        timing_repeats=context["timing_repeats"],
         warmup=WARMUP_STEPS,
         accuracy_mode=(
             f"ran on {env['workers']} worker processes"
@@ -167,11 +217,26 @@ def write_report(
             else "ran serially too"
         ),
     )
-    body = [head, _provenance(df, sweep), "## Tables", "", *[t.markdown() for t in tables]]
+    body = [head, context["what_ran"], "## Tables", "", *[t.markdown() for t in tables]]
     body += ["## Figures", ""]
     shown = "png" if "png" in formats else formats[0]
     body += [f"![{p.stem}](figures/{p.name})\n" for p in made if p.suffix == f".{shown}"]
     atomic_write(out / "README.md", "\n".join(body))
+
+
+def write_tables(tables: list[Table], out: Path, columns: Sequence[str] | None = None) -> None:
+    """summary.md (every column), tables/NAME.csv (every column), tables/NAME.tex (the paper's
+    columns, or those of columns) and summary.tex (an \\input of each). A column key no
+    table has is a ConfigError, raised before anything is written."""
+    known = list(dict.fromkeys(k for t in tables for k in t.keys))
+    unknown = [k for k in columns or () if k not in known]
+    if unknown:
+        raise ConfigError("--columns", ",".join(unknown), f"no table has it; one of {known}")
+    atomic_write(out / "summary.md", "\n".join(t.markdown() for t in tables))
+    for t in tables:
+        atomic_write(out / "tables" / f"{t.name}.tex", t.latex(columns))
+        atomic_write(out / "tables" / f"{t.name}.csv", t.csv())
+    atomic_write(out / "summary.tex", latex_document(tables))
 
 
 def _provenance(df: pd.DataFrame, sweep: Sweep) -> str:

@@ -161,11 +161,12 @@ class Table:
             for r, row in enumerate(t.rows)
         ]
         spec = "l" + "r" * (len(t.header) - 1)
-        breaks = r" \\ "
+        breaks = r"\\"  # each line braced: a '[' after \\ would be read as a length
         head = [
-            rf"\shortstack[{'l' if k == 0 else 'r'}]{{{breaks.join(esc(x) for x in h)}}}"
+            rf"\shortstack[{'l' if k == 0 else 'r'}]"
+            + "{" + breaks.join("{" + esc(x) + "}" for x in h) + "}"
             for k, h in enumerate(heads)
-        ]
+        ]  # fmt: skip
         lines = [
             rf"\begin{{{env}}}[t]",
             r"\centering",

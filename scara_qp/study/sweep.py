@@ -104,6 +104,17 @@ class Task:
         every step): its timings are not reported."""
         return self.repeat == 0
 
+    @property
+    def drawn(self) -> bool:
+        """The report's figures draw this run (its trace is kept): see `drawn`."""
+        return drawn(vars(self))
+
+
+def drawn(fields: Mapping[str, Any]) -> bool:
+    """A run (a Task's fields or a summary row) the report's figures draw: a named scenario as
+    written (no variant, no population) at default settings."""
+    return fields["profile"] == "default" and not fields["variant"] and not fields["population"]
+
 
 def _strings(v: Any, src: str, field: str) -> list[str]:
     if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):

@@ -199,7 +199,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def _formats(text: str) -> tuple[str, ...]:
     """--format: comma-separated figure formats."""
-    from .plots import FORMATS as FIGURE_FORMATS
+    from .study.plots import FORMATS as FIGURE_FORMATS
 
     formats = tuple(text.split(","))
     if not set(formats) <= set(FIGURE_FORMATS):
@@ -208,7 +208,7 @@ def _formats(text: str) -> tuple[str, ...]:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from .publish import rerender
+    from .study.publish import rerender
 
     out = Path(args.results)
     formats = _formats(args.format)

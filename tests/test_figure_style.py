@@ -19,9 +19,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
 
-from scara_qp import plots, population, population_plots, scenario, stats, style
 from scara_qp.backends import make_backend
-from scara_qp.simulate import Trace, simulate
+from scara_qp.model import scenario
+from scara_qp.simulation.simulate import Trace, simulate
+from scara_qp.study import plots, population, population_plots, stats, style
 
 # the backends of the packaged default sweep (all installed ones), and two rnn variants
 BACKENDS = [

@@ -150,10 +150,12 @@ def test_summary_tex_booktabs(bench: tuple[Path, Path, str]) -> None:
 
 
 def test_report_rebuilds_the_same_tables(bench: tuple[Path, Path, str]) -> None:
-    """`scara-qp report` on the finished sweep: byte-identical tables, population files and
-    README, the same set of figure files, nothing simulated (summary.csv and runs/ as they
-    were)."""
+    """`scara-qp report` on the finished sweep: byte-identical tables and README (with what
+    other tools appended to it), the same set of figure files, nothing simulated (summary.csv
+    and runs/ as they were)."""
     out = bench[1]
+    readme = out / "README.md"  # a section appended by another tool (make bench's timing) stays
+    readme.write_text(readme.read_text() + "\n## How long it took\n\nA while.\n")
     files = ["summary.md", "summary.tex", "README.md", "summary.csv", "report.json"]
     files += sorted(str(p.relative_to(out)) for p in (out / "tables").iterdir())
     before = {f: (out / f).read_bytes() for f in files}

@@ -46,7 +46,8 @@ def test_timing_trace_keeps_the_solve_times(trace: Trace, tmp_path: Path) -> Non
     path = tmp_path / "timing.npz"
     save_trace(trace, path, timing=True)
     back = load_trace(path)
-    assert np.abs(back.solve_ns - trace.solve_ns).max() <= 1  # [ns]
+    # float32 [us]: 1 ns where a solve takes under 16 ms, 1e-7 of it beyond (a JIT compile)
+    np.testing.assert_allclose(back.solve_ns, trace.solve_ns, rtol=1e-7, atol=1)
     assert np.isnan(back.min_point_distance).all() and np.isnan(back.q).all()
     assert path.stat().st_size <= trace_bound(trace.scenario.n_robots, trace.n_steps, True)
 

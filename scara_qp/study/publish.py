@@ -157,6 +157,8 @@ def write_report(
 
 
 REPORT_FILES = ("summary.csv", "environment.json", "report.json")  # what `report` reads
+# where README.md's generated part ends: sections other tools append after it are kept
+README_END = "\n<!-- end of the report's part; sections below were added after it -->\n"
 
 
 def rerender(
@@ -221,7 +223,10 @@ def render(
     body += ["## Figures", ""]
     shown = "png" if "png" in formats else formats[0]
     body += [f"![{p.stem}](figures/{p.name})\n" for p in made if p.suffix == f".{shown}"]
-    atomic_write(out / "README.md", "\n".join(body))
+    readme = out / "README.md"
+    old = readme.read_text(encoding="utf-8") if readme.is_file() else ""
+    added = old.split(README_END, 1)[1] if README_END in old else ""  # qpbench, bench.timing
+    atomic_write(readme, "\n".join(body) + README_END + added)
 
 
 def write_tables(tables: list[Table], out: Path, columns: Sequence[str] | None = None) -> None:

@@ -381,6 +381,13 @@ scenarios = ["paper-encounter"]
 models = ["points", "capsules"]
 backends = ["all"]
 profiles = ["default"]
+
+[[group]]
+label = "as-written"   # runs the figures draw: their traces are kept
+scenarios = ["paper-encounter"]
+models = ["points"]
+backends = ["daqp", "rnn"]
+profiles = ["default"]
 """
 
 
@@ -400,7 +407,8 @@ def test_two_runs_of_a_sweep_give_identical_tables(tmp_path: Path) -> None:
     pd.testing.assert_frame_equal(first[keep], second[keep], check_exact=True)
     # the stored traces agree array for array, except the solve times
     names = _listing(tmp_path / "a" / "runs")
-    assert names == _listing(tmp_path / "b" / "runs") and len(names) == len(sweep.tasks)
+    kept = [t for t in sweep.tasks if t.drawn]
+    assert names == _listing(tmp_path / "b" / "runs") and len(names) == len(kept) == 4
     for name in names:
         with (
             np.load(tmp_path / "a" / "runs" / name) as x,

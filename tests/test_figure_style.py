@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import population_runs
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
@@ -37,31 +38,6 @@ def trace() -> Trace:
     """0.3 s (300 steps) of the paper's encounter scenario with the converged RNN."""
     sc = scenario.load("paper-encounter", ["duration=0.3"])
     return simulate(sc, make_backend("rnn-converged"))
-
-
-def population_runs(backends: list[str], count: int = 12) -> pd.DataFrame:
-    """sweep rows of a population of count scenarios run by every backend (repeat 0) and timed
-    (repeat 1), with metrics drawn at random (seeded); rnn specs unsafe on some runs."""
-    rng = np.random.default_rng(1)
-    rows = []
-    for b, repeat, k in itertools.product(backends, (0, 1), range(count)):
-        unsafe = b.startswith("rnn") and ":" in b and rng.random() < 0.4
-        rows.append(
-            {
-                "group": "population", "population": "random-2-8", "scenario": f"random-{k}",
-                "variant": "", "model": "points", "backend": b, "profile": "default",
-                "repeat": repeat, "timing_valid": repeat == 1, "n_robots": 3, "d0": 0.05,
-                "min_guarded_distance": 0.05 - (2e-3 if unsafe else -rng.uniform(0, 0.02)),
-                "min_link_clearance": 0.05 + rng.uniform(-0.01, 0.02),
-                "guarded_violation_depth": 2e-3 if unsafe else 0.0,
-                "link_violation_depth": 0.0, "tracking_rms": rng.uniform(5e-3, 9e-3),
-                "solve_us_median": rng.uniform(5, 500), "solve_us_p99": 900.0,
-                "solve_us_max": 1000.0, "step_us_median": rng.uniform(20, 600),
-                "step_us_p99": 900.0, "step_us_max": 1200.0, "fallbacks": 0, "steps": 1000,
-                "active_steps": 300, "success_rate": 1.0, "error": "",
-            }
-        )  # fmt: skip
-    return pd.DataFrame(rows)
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import population_runs
 
 from scara_qp.study import population
 from scara_qp.study.harness import read_results
@@ -264,3 +265,19 @@ def test_summary_tex_inputs_every_table(tmp_path: Path) -> None:
     log = compile_log(tmp_path, [summary])
     assert layout_problems(log) == []
     assert (tmp_path / "paper.pdf").stat().st_size > 0
+
+
+def test_population_table_without_timed_runs_has_plain_dashes() -> None:
+    """A population group with no timed run (its timing runs failed): the timing cells are a
+    dash, not '- (n = 0)' or 'nan', and the caption says what a dash means."""
+    rows = population_runs(["daqp", "osqp"])
+    rows.loc[rows["repeat"] == 1, "error"] = "RuntimeError: boom"
+    (table,) = population.tables(population.statistics(population.per_run(rows)))
+    cells = [c for row in table.rows for c in row]
+    assert "nan" not in " ".join(cells).lower() and "n = 0" not in " ".join(cells)
+    solve = table.keys.index("solve")
+    assert {row[solve] for row in table.rows} == {DASH} and DASH_NOTE in table.markdown()
+    assert table.label == "tab:pop-random28-points"
+    assert population.name("100 random-N (N = 2..8, seeds 0..99)", "capsules", "high", "") == (
+        "pop-random100-capsules-high"
+    )

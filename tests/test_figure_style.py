@@ -151,6 +151,16 @@ def test_no_text_cut_or_overlapping(name: str, width: str, trace: Trace, pop) ->
     assert text_problems(fig) == []
 
 
+@pytest.mark.parametrize("width", ["column", "page"])
+def test_nine_robots_and_long_names_fit(width: str) -> None:
+    """grid-9 (nine robots in the legend) under a backend spec with options (a long title)."""
+    sc = scenario.load("grid-9", ["duration=0.05"], model="capsules")
+    tr = simulate(sc, make_backend("osqp:eps=1e-09,warm_start=false"))
+    assert text_problems(plots.paper_panels(tr, width=width)) == []
+    traces = {f"qpsolvers:osqp:eps=1e-0{k}": tr for k in range(3, 10)}
+    assert text_problems(plots.compare_panels(traces, width=width)) == []
+
+
 def test_the_checker_sees_overlaps_and_cuts() -> None:
     fig = style.figure("column", 2.0)
     ax = fig.subplots()

@@ -40,7 +40,11 @@ How to read these tables:
 - Success: the backend said solved (the rnn in tracking mode: by residuals alone), its primal and
   dual KKT residuals are under the profile's check tolerance (default 1e-6, high 1e-8, low 1e-3),
   and the simulator needed no fallback. The best value of a column is bold only where one
-  backend alone shows it (no bold on a tie at the digits shown).
+  backend alone shows it (no bold on a tie at the digits shown, or with one backend) and that
+  backend needed no fallback; a dash is a cell without a value. `tables/` holds each table as
+  LaTeX (the paper's columns; `summary.tex` inputs them all) and as CSV (every column);
+  `scara-qp report` writes this folder's tables and figures again from `summary.csv` and the
+  traces in `runs/`.
 - Settings profiles: default (each solver's own defaults), high (eps = 1e-9), low (eps = 1e-3),
   applied to every backend with a tolerance knob; a backend without one runs its defaults.
 """

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from scara_qp import QP, Builder
 from scara_qp.model import scenario
-from scara_qp.model.problem import QP, Builder
 
 
 def random_qps(

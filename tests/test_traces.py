@@ -9,11 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from scara_qp import ScaraQPError, Trace, simulate
 from scara_qp.backends import make_backend
-from scara_qp.core.errors import ScaraQPError
 from scara_qp.model import scenario
 from scara_qp.simulation.outputs import load_trace, save_trace, trace_bound
-from scara_qp.simulation.simulate import Trace, simulate
 from scara_qp.study.plots import ERROR_FLOOR
 from scara_qp.study.publish import TRACE_BUDGET_MB
 from scara_qp.study.sweep import read_sweep

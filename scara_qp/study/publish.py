@@ -70,7 +70,7 @@ def figures(
     made: list[Path] = []
     ok = df[df["error"].fillna("") == ""]
     # figures of named scenarios as written (grid points and populations: their own figures)
-    ok = ok[[drawn(r) for r in ok.to_dict("records")]]
+    ok = ok[pd.Series([drawn(r) for r in ok.to_dict("records")], index=ok.index, dtype=bool)]
     for (scen, model), part in ok.groupby(["scenario", "model"], sort=False):
         traces: dict[str, Trace] = {}
         for backend, rows in part[part["repeat"] == 0].groupby("backend", sort=False):

@@ -103,8 +103,8 @@ def execute(
         "eps_applied": "eps" in backend.options,
         "loop": trace.loop,  # compiled or python: the timings' meaning differs
     }
-    if keep_dir is not None and not task.population:  # population runs: their rows suffice
-        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))
+    if keep_dir is not None and task.drawn:  # the figures' runs: their traces (compact)
+        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"), timing=not task.accuracy)
     return row
 
 

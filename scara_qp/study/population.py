@@ -21,7 +21,7 @@ import pandas as pd
 from ..backends import make_backend
 from ..simulation.metrics import SAFETY_TOL
 from . import stats
-from .report import Table
+from .report import DASH, Table, fmt, slug
 
 THRESHOLDS = (1e-4, 5e-4, 1e-3, 2e-3)  # [m] depths below d0 a run may reach and count as safe
 
@@ -119,15 +119,29 @@ def threshold_name(depth: float) -> str:
 
 def _cell(line: pd.Series, name: str, scale: float = 1.0, percent: bool = False) -> str:
     e = stats.Estimate(line[name], line[f"{name}_low"], line[f"{name}_high"], int(line["runs"]))
-    return e.text(scale, percent=percent)
+    text = e.text(scale, percent=percent)
+    return DASH if text == "-" else text
 
 
 HEADER = [
-    "backend", "runs", "safe", "links >= d0", "crossed", "depth med. [mm]", "depth max [mm]",
-    "slack max [mm]", "tracking RMS med. [mm] (IQR)", "solve med. [us]", "solve p99 [us]",
-    "step med. [us]", "step max [us]", "iterations med. (p95)", "fallback steps",
+    "backend", "runs", "safe", "links ≥ d0", "crossed", "depth med. [mm]", "depth max [mm]",
+    "slack max [mm]", "tracking RMS med. [mm] (IQR)", "solve med. [µs]", "solve p99 [µs]",
+    "step med. [µs]", "step max [µs]", "iterations med. (p95)", "fallback steps",
     "active steps",
 ]  # fmt: skip
+KEYS = [
+    "backend", "runs", "safe", "link_safe", "crossed", "depth", "depth_max", "slack_max",
+    "tracking", "solve", "solve_p99", "step", "step_max", "substeps", "fallback", "active",
+]  # fmt: skip
+PAPER_KEYS = ("runs", "safe", "link_safe", "crossed", "depth_max", "tracking", "step")
+
+
+def name(population: str, model: str, profile: str, variant: str) -> str:
+    """A population table's short name: 'pop-random100-points' for '100 random-N (...)'."""
+    m = re.match(r"(\d+) ([a-z]+)", population)
+    pop = f"{m[2]}{m[1]}" if m else slug(population)[:16]
+    parts = ["pop", pop, model, "" if profile == "default" else profile, slug(variant)]
+    return "-".join(filter(None, parts))
 
 
 def _safe_cell(line: pd.Series) -> str:
@@ -141,7 +155,7 @@ def _safe_cell(line: pd.Series) -> str:
 def _depth_max(line: pd.Series) -> str:
     """The largest depth [mm]; where the guarded distance is the link clearance (capsules) and
     links crossed, it is the cap d0, and says so."""
-    text = f"{1e3 * line['depth_max']:.3g}"
+    text = fmt(1e3 * line["depth_max"])
     crossed = round(line["crossed"] * line["runs"]) if line["model"] == "capsules" else 0
     return text + (f" (capped at d0: {crossed} crossed)" if crossed else "")
 
@@ -157,10 +171,13 @@ def tables(stat: pd.DataFrame) -> list[Table]:
     """One table per (population, variant, model, profile): a line per backend spec."""
     out = []
     keys = ["population", "variant", "model", "profile"]
-    for _, part in stat.groupby(keys, sort=False, dropna=False):
+    for (pop, variant, model, profile), part in stat.groupby(keys, sort=False, dropna=False):
         rows = []
         for _, line in part.iterrows():
-            timed = f" (n = {int(line['timed'])})" if line["timed"] != line["runs"] else ""
+            few = 0 < line["timed"] != line["runs"]
+            timed = f" (n = {int(line['timed'])})" if few else ""
+            iqr = f" ({fmt(1e3 * line['tracking_q1'])}-{fmt(1e3 * line['tracking_q3'])})"
+            tracking = _cell(line, "tracking", 1e3)
             rows.append(
                 [
                     line["backend"],
@@ -170,14 +187,13 @@ def tables(stat: pd.DataFrame) -> list[Table]:
                     _cell(line, "crossed", percent=True),
                     _cell(line, "depth", 1e3),
                     _depth_max(line),
-                    f"{1e3 * line['slack_max']:.3g}",
-                    _cell(line, "tracking", 1e3)
-                    + f" ({1e3 * line['tracking_q1']:.3g}-{1e3 * line['tracking_q3']:.3g})",
-                    _cell(line, "solve") + timed,
+                    fmt(1e3 * line["slack_max"]),
+                    tracking + ("" if tracking == DASH else iqr),
+                    _cell(line, "solve") + ("" if _cell(line, "solve") == DASH else timed),
                     _cell(line, "solve_p99"),
                     _cell(line, "step"),
-                    f"{line['step_max']:.3g}",
-                    f"{line['substeps']:.4g} ({line['substeps_p95']:.4g})",
+                    fmt(line["step_max"]),
+                    f"{fmt(line['substeps'])} ({fmt(line['substeps_p95'])})",
                     _cell(line, "fallback", percent=True),
                     _cell(line, "active", percent=True),
                 ]
@@ -186,7 +202,7 @@ def tables(stat: pd.DataFrame) -> list[Table]:
             f"Population: {_where(part.iloc[0])}. Value [95% CI] over runs (rates: exact "
             f"Clopper-Pearson; medians and means: bootstrap); safe: the guarded distance never "
             f"below d0 - {1e3 * SAFETY_TOL:g} mm (fallback in k: k runs needed the fallback on "
-            "some step); links >= d0: the true link clearance likewise; crossed: runs with "
+            "some step); links ≥ d0: the true link clearance likewise; crossed: runs with "
             "links of two robots intersecting at some step (their link clearance is 0 and a "
             "capsule row cannot see them); depth: d0 minus the closest guarded approach (0 "
             "when safe); slack: the largest barrier violation of an applied command as "
@@ -194,7 +210,11 @@ def tables(stat: pd.DataFrame) -> list[Table]:
             "run's median and p95 (the network's: substeps); times: medians over timed runs of "
             "each run's median / p99"
         )
-        out.append(Table(caption, HEADER, rows, set()))
+        out.append(
+            Table(
+                caption, HEADER, rows, set(), name(pop, model, profile, variant), KEYS, PAPER_KEYS
+            )
+        )
     return out
 
 
@@ -215,7 +235,7 @@ def threshold_table(stat: pd.DataFrame) -> Table:
         "the threshold [95% Clopper-Pearson CI]; runs with fallback: runs in which some step's "
         "command came from the simulator's fallback, not the backend"
     )
-    return Table(caption, header, rows, set())
+    return Table(caption, header, rows, set(), "pop-thresholds")
 
 
 def _comparable(a: tuple[str, str], b: tuple[str, str]) -> bool:
@@ -342,7 +362,7 @@ def equal_k0_rho_table(lines: pd.DataFrame) -> Table:
         "difference of median closest guarded approach [95% paired bootstrap CI] and the "
         "largest difference on one scenario, and the substeps per control step each took"
     )
-    return Table(caption, header, rows, set())
+    return Table(caption, header, rows, set(), "pop-equal-k0-rho")
 
 
 def paired_table(tests: pd.DataFrame) -> Table:
@@ -363,7 +383,7 @@ def paired_table(tests: pd.DataFrame) -> Table:
         "scenarios; p: McNemar's exact two-sided test of equal safe rates (the discordant "
         "scenarios only). Runs that needed the fallback count as the population tables say"
     )
-    return Table(caption, header, rows, set())
+    return Table(caption, header, rows, set(), "pop-paired")
 
 
 def crossed_lines(runs: pd.DataFrame) -> list[str]:

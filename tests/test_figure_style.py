@@ -75,6 +75,9 @@ CASES: dict[str, Callable[..., Figure]] = {
         pop[0][~pop[0]["backend"].str.match(r"^rnn(:|$)")],
         **kw,
     ),
+    "conditioning_frontier": lambda tr, pop, **kw: population_plots.conditioning_frontier(
+        pop[0].assign(substeps=100.0, substeps_p95=150.0), **kw
+    ),
     "closest_approach": lambda tr, pop, **kw: population_plots.closest_approach(pop[1], **kw),
     "tracking_vs_time": lambda tr, pop, **kw: population_plots.tracking_vs_time(pop[0], **kw),
     "performance_profiles": lambda tr, pop, **kw: population_plots.performance_profiles(
@@ -101,7 +104,7 @@ def test_every_figure_function_is_checked() -> None:
 
 def test_one_signature_convention() -> None:
     """Several panels: fig=; one axes: ax=; both: width='column' or 'page' by default."""
-    multi = {"paper_panels", "compare_panels", "k0_comparison"}
+    multi = {"paper_panels", "compare_panels", "k0_comparison", "conditioning_frontier"}
     for name in figure_functions():
         f = getattr(plots, name, None) or getattr(population_plots, name)
         params = inspect.signature(f).parameters

@@ -66,15 +66,21 @@ def safety_frontier(
 
 
 @styled
-def conditioning_frontier(stat: pd.DataFrame, width: Width = "page") -> Figure:
+def conditioning_frontier(
+    stat: pd.DataFrame, fig: Figure | None = None, width: Width = "page"
+) -> Figure:
     """The tracking-mode network over one population, a curve per (model, row scaling): (a)
     safe rate against k0 rho with its 95% Clopper-Pearson band, rho = 1 solid, other rho
     as open markers at their k0 rho (where those sit on the rho = 1 curve, safety is a
     function of k0 rho alone); (b) the cost, substeps per control step (median over runs of
     each run's median, bars up to the median of each run's p95); (c) safe rate against the
-    median substeps (safety per unit of work). Three axes side by side, `width` wide."""
-    fig = style.figure(width, 2.4)
-    rate, cost, work = fig.subplots(1, 3)
+    median substeps (safety per unit of work). Safe: d0 - SAFETY_TOL held. Three axes side
+    by side on fig (a new one `width` wide where none is given), one above the other where
+    it is no wider than two columns."""
+    new = fig is None
+    wide = style.inches(width) > 2 * style.inches("column")  # a row of three, else a column
+    fig = style.figure(width, 2.4 if wide else 6.0) if new else fig
+    rate, cost, work = fig.subplots(1, 3) if wide else fig.subplots(3, 1)
     rnn = stat[stat["backend"].str.match(r"^rnn(:|$)")].copy()
     rnn[["k0", "rho"]] = [rnn_options(b) for b in rnn["backend"]]
     rnn["k0rho"] = rnn["k0"] * rnn["rho"]
@@ -97,17 +103,17 @@ def conditioning_frontier(stat: pd.DataFrame, width: Width = "page") -> Figure:
     for ax in (rate, cost):
         ax.set_xscale("log")
         ax.set_xlabel("k0 rho [1/s]")
-    rate.set_ylabel(f"safe runs [%] (d0 − {1e3 * SAFETY_TOL:g} mm held)")
-    cost.set_ylabel("substeps per control step")
+    rate.set_ylabel("safe runs [%]")
+    cost.set_ylabel("substeps / step")
     cost.set_yscale("log")
     work.set_xscale("log")
-    work.set_xlabel("substeps per control step (median)")
+    work.set_xlabel("substeps / step")
     work.set_ylabel("safe runs [%]")
     for ax in (rate, work):
         ax.set_ylim(-3, 103)
     for ax in (rate, cost, work):
         ax.grid(alpha=0.3)
-    style.fit_legend(fig, *rate.get_legend_handles_labels(), True)
+    style.fit_legend(fig, *rate.get_legend_handles_labels(), new)
     return fig
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import re
 import sys
@@ -22,6 +23,7 @@ BENCH_FILES = (
 BENCH_FOLDERS = ("figures", "runs")
 EXIT_USER_ERROR = 2
 EXIT_FAILED_RUNS = 3  # bench finished, but some runs failed (their rows say why)
+MAX_FPS = 50  # GIF frame delays are in 1/100 s, and viewers slow those under 2/100 s down
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -98,10 +100,14 @@ def cmd_dump(args: argparse.Namespace) -> int:
     from .simulation.outputs import QP_FORMATS, require_pyarrow, write_qps
     from .simulation.simulate import simulate
 
-    suffix = Path(args.out).suffix.lstrip(".")
+    suffix = Path(args.out).suffix.lstrip(".").lower()
     fmt = args.format or (suffix if suffix in QP_FORMATS else "npz")
     if fmt not in QP_FORMATS:
         raise ConfigError("--format", fmt, f"one of {', '.join(QP_FORMATS)}")
+    if suffix in QP_FORMATS and suffix != fmt:  # q.parquet holding MAT bytes misleads readers
+        raise ConfigError(
+            "--format", fmt, f"--out {args.out} names a .{suffix} file; write a .{fmt} one"
+        )
     if fmt == "parquet":
         require_pyarrow()  # before the simulation
     out = out_file(args.out)
@@ -202,11 +208,22 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+SCHEDULER_PROTOCOLS = ("tcp", "tls", "ws", "wss")  # Dask's comms that work installed as is
+
+
 def _address(text: str) -> None:
-    """A scheduler address looks like [PROTOCOL://]HOST[:PORT] (Dask's form)."""
-    if not re.fullmatch(r"([a-z][a-z0-9+.-]*://)?[^\s/]+", text):
+    """A scheduler address looks like [PROTOCOL://]HOST[:PORT] (Dask's form), PROTOCOL one of
+    SCHEDULER_PROTOCOLS (ucx:// is registered but needs UCX-Py: a TypeError deep in Dask)."""
+    match = re.fullmatch(r"(?:([a-z][a-z0-9+.-]*)://)?[^\s/]+", text)
+    if not match:
         raise ConfigError(
             "--scheduler", repr(text), "must be a Dask address [PROTOCOL://]HOST[:PORT]"
+        )
+    if match.group(1) not in (None, *SCHEDULER_PROTOCOLS):
+        raise ConfigError(
+            "--scheduler",
+            repr(text),
+            f"protocol {match.group(1)}:// is not supported; use {', '.join(SCHEDULER_PROTOCOLS)}",
         )
 
 
@@ -249,8 +266,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
 def cmd_animate(args: argparse.Namespace) -> int:
     from .study.animate import animate_run
 
-    if args.fps < 1:
-        raise ConfigError("--fps", str(args.fps), "must be a positive integer")
+    if not 1 <= args.fps <= MAX_FPS:
+        raise ConfigError("--fps", str(args.fps), f"must be an integer from 1 to {MAX_FPS}")
     out = out_file(args.out, (".gif",))
     path = animate_run(Path(args.run_dir), out, fps=args.fps)
     print(f"{args.run_dir} -> {path}")
@@ -318,7 +335,9 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("animate", help="draw a run's robots moving, as a GIF")
     p.add_argument("run_dir", help="a folder written by scara-qp run --out")
     p.add_argument("--out", required=True, help="the .gif file to write")
-    p.add_argument("--fps", type=int, default=20, help="frames per second (default 20)")
+    p.add_argument(
+        "--fps", type=int, default=20, help=f"frames per second, 1 to {MAX_FPS} (default 20)"
+    )
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("list", help="show presets and backends")
     p.add_argument(
@@ -330,11 +349,23 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    os.environ["MPLBACKEND"] = "agg"  # figures go to files; a user's bogus value raised on import
     try:
         return args.func(args)
     except ScaraQPError as e:
         message = str(e).replace("\r", "\\r").replace("\n", "\\n")  # one line, always
         print(f"scara-qp: error: {message}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except OSError as e:
+        if e.errno != errno.ENAMETOOLONG:
+            raise
+        name = str(e.filename)
+        shown = name if len(name) <= 80 else f"{name[:40]}...{name[-20:]}"
+        print(
+            f"scara-qp: error: {shown}: a name in this path is longer than the file system "
+            "allows (usually 255 bytes)",
+            file=sys.stderr,
+        )
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print("scara-qp: interrupted", file=sys.stderr)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import re
 import subprocess
 import sys
@@ -340,3 +341,58 @@ def test_animate_writes_gif(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
         assert im.format == "GIF"
         assert im.n_frames > 1
         assert im.size[0] > 100 and im.size[1] > 100
+
+
+LONG = "a" * 300  # over NAME_MAX (255 bytes) on every common file system
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", f"{LONG}.toml"],
+        ["run", "line-2", "--out", LONG],
+        ["bench", f"{LONG}.toml"],
+        ["bench", "--out", f"x/{LONG}"],
+        ["dump-qps", "line-2", "--out", f"{LONG}.npz"],
+        ["generate", "line-2", "--out", f"{LONG}.toml"],
+        ["animate", LONG, "--out", "a.gif"],
+    ],
+    ids=lambda a: " ".join(x[:8] for x in a),
+)
+def test_a_name_longer_than_the_file_system_allows_is_a_user_error(
+    argv: list[str], capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli(capsys, *argv)
+    assert rc == 2 and "longer than the file system allows" in err, err
+    assert len(err) < 300 and list(tmp_path.iterdir()) == []
+
+
+def test_a_bogus_mplbackend_does_not_matter(tmp_path: Path) -> None:
+    """Figures go to files: MPLBACKEND=bogus (matplotlib raises on import) changes nothing."""
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"} | {"MPLBACKEND": "bogus"}
+    run = tmp_path / "run"
+    code = (
+        "import sys; from scara_qp.cli import main; "
+        f"sys.exit(main(['run', 'line-2', '--set', 'duration=0.05', '--out', {str(run)!r}]) or "
+        f"main(['animate', {str(run)!r}, '--out', {str(tmp_path / 'a.gif')!r}]))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0 and (tmp_path / "a.gif").stat().st_size > 0, proc.stderr
+
+
+@pytest.mark.parametrize("address", ["ucx://127.0.0.1:8786", "inproc://x", "udp://h:1"])
+def test_a_scheduler_protocol_dask_cannot_use_is_a_user_error(
+    address: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """ucx:// is registered in Dask but needs UCX-Py: it raised a TypeError from Dask."""
+    pytest.importorskip("distributed")
+    rc, _, err = run_cli(capsys, "bench", "--out", str(tmp_path / "o"), "--scheduler", address)
+    assert rc == 2 and "is not supported; use tcp, tls, ws, wss" in err, err
+
+
+@pytest.mark.parametrize("fps", ["0", "51", "100000000"])
+def test_animate_fps_is_bounded(fps: str, capsys: pytest.CaptureFixture[str], tmp_path) -> None:
+    """GIF delays are in 1/100 s: 1e8 frames/s wrote 0 ms frames (viewers play them slowly)."""
+    rc, _, err = run_cli(capsys, "animate", str(tmp_path), "--out", "a.gif", "--fps", fps)
+    assert rc == 2 and "from 1 to 50" in err, err

@@ -119,3 +119,21 @@ def test_advance_applies_clipped_command_and_records() -> None:
     assert all(np.array_equal(a, b) for a, b in zip(logs, before, strict=True))
     ok, *_ = _advance(x, lb, ub, sc.dt, pose.points, *pairs, S - 1, *logs)  # the last step
     assert ok and np.array_equal(logs[0], before[0])
+
+
+def test_the_reference_path_is_recorded_at_each_steps_own_time() -> None:
+    """trace.ref[k] is r_d(k dt), written out for paper-encounter's circles (c + r u(phase
+    +- 2 pi t / T), + for ccw), and the tracking error of step k is |ee[k] - r_d(k dt)|: at step 0 the
+    arms start on their paths (q0 by inverse kinematics of r_d(0)), so it is 0 there. A path
+    recorded a step late would be off by the distance one step moves (about 0.15 mm)."""
+    sc = scenario.load("paper-encounter", ["duration=0.02"])
+    tr = simulate(sc, make_backend("daqp"))
+    raw = scenario.read("paper-encounter")[0]
+    for i, robot in enumerate(raw["robots"]):
+        p = robot["trajectory"]
+        turn = 1 if p["direction"] == "ccw" else -1
+        angle = p["phase"] + turn * 2 * np.pi * tr.t / p["period"]
+        want = np.array(p["center"]) + p["radius"] * np.stack([np.cos(angle), np.sin(angle)], 1)
+        np.testing.assert_allclose(tr.ref[:, i], want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tr.t, np.arange(tr.n_steps) * sc.dt, rtol=0, atol=1e-15)
+    assert tr.tracking_error[0].max() < 1e-9

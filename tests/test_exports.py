@@ -194,3 +194,55 @@ def test_bench_figure_format_is_checked_first(tmp_path: Path, capsys: pytest.Cap
     assert main(["bench", "--out", str(out), "--format", "png,jpg"]) == 2
     assert "--format: png,jpg: comma-separated, of png, pdf, svg" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_parquet_G_is_each_steps_rows_not_their_transpose(tmp_path: Path) -> None:
+    """Without culling every step has 24 rows of 6 variables (G not square): qpbenchmark's
+    reader gives back exactly each step's G and h of the npz dump, row-major."""
+    pytest.importorskip("pyarrow")
+    ParquetTestSet = pytest.importorskip("qpbenchmark.parquet_test_set").ParquetTestSet
+
+    class Sequence(ParquetTestSet):
+        description = "scara-qp sequence"
+        title = "scara-qp"
+        sparse_only = False
+
+    uncull = ("--set", "safety.cull=false")
+    problems = list(Sequence(dump(tmp_path, "parquet", *uncull)))
+    d = load_npz(dump(tmp_path, "npz", *uncull))
+    off = d["row_offsets"]
+    for k, problem in enumerate(problems):
+        G = d["G"][off[k] : off[k + 1]]
+        assert G.shape == (24, 2 * N)
+        np.testing.assert_array_equal(problem.G, G, err_msg=f"step {k}")
+        np.testing.assert_array_equal(problem.h, d["h"][off[k] : off[k + 1]])
+
+
+def test_the_convention_is_the_one_the_arrays_follow(tmp_path: Path) -> None:
+    """The stored convention reads 'Gx <= h' (its text is what a reader of the file goes by),
+    and the arrays obey exactly that: the command x of every step satisfies G x <= h
+    and the box.
+    (test_reference_solution_and_duals checks stationarity of 1/2 x'Hx + f'x.)"""
+    assert CONVENTION == "min 1/2 x'Hx + f'x s.t. Gx <= h, lb <= x <= ub"
+    d = load_npz(dump(tmp_path, "npz", "--set", "safety.cull=false"))
+    assert str(d["convention"]) == CONVENTION
+    off, x = d["row_offsets"], d["x"]
+    slack = [d["h"][off[k] : off[k + 1]] - d["G"][off[k] : off[k + 1]] @ x[k] for k in range(S)]
+    assert min(s.min() for s in slack) >= -1e-9
+    assert (d["lb"] <= x).all() and (x <= d["ub"]).all()
+
+
+def test_the_suffix_is_read_whatever_its_case_and_must_agree_with_format(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """q.MAT is a MAT file (it was npz); --format mat into q.parquet is refused before the
+    simulation (it wrote MAT bytes under a Parquet name), and nothing is written."""
+    from scipy.io import loadmat
+
+    argv = ["dump-qps", SCENARIO, "--set", "duration=0.01", "--out"]
+    assert main([*argv, str(tmp_path / "q.MAT")]) == 0
+    assert loadmat(tmp_path / "q.MAT")["x"].shape == (10, 2 * N)
+    capsys.readouterr()
+    assert main([*argv, str(tmp_path / "q.parquet"), "--format", "mat"]) == 2
+    assert "names a .parquet file" in capsys.readouterr().err
+    assert not (tmp_path / "q.parquet").exists()

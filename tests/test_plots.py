@@ -210,3 +210,15 @@ def test_animate_malformed_run(trace: Trace, tmp_path: Path) -> None:
     (run / "summary.json").write_text(json.dumps({"backend": "x"}))
     with pytest.raises(ScaraQPError, match="no scenario table"):
         animate_run(run, tmp_path / "a.gif")
+
+
+def test_figure_names_stay_apart_after_sanitising(tmp_path: Path) -> None:
+    """'a b.toml' and 'a_b.toml' were one figure file (the second overwrote the first); names
+    of every length stay under the file system's 255 bytes, and safe ones read as written."""
+    from scara_qp.study.publish import figure_path
+
+    names = ["a b.toml", "a_b.toml", "a/b.toml", "a\u00e9b.toml", "x" * 300, "x" * 301]
+    paths = [figure_path(tmp_path, n, "points", "daqp") for n in names]
+    assert len(set(paths)) == len(paths)
+    assert all(len(p.name.encode()) + len(".png") <= 255 and p.parent == tmp_path for p in paths)
+    assert paths[1].name == "a_b.toml_points_daqp"

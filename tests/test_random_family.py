@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from scara_qp.cli import main
 from scara_qp.core.errors import ConfigError
-from scara_qp.model.generate import RANDOM, RANDOM_N, random_markdown
+from scara_qp.model.generate import RANDOM, RANDOM_N, _fits, random_markdown
 from scara_qp.model.scenario import load
 from scara_qp.study.sweep import digest
 
@@ -162,3 +162,23 @@ def test_readme_states_the_distribution_the_generator_draws() -> None:
     assert random_markdown() in readme
     for value in RANDOM.values():
         assert str(value) in random_markdown()
+
+
+@pytest.mark.parametrize(
+    "centre, radius, fits",
+    [
+        (0.42, 0.10, True),  # 0.32 .. 0.52 m: 3 cm inside the outer edge 0.55 m
+        (0.44, 0.10, False),  # reaches 0.54 m: inside the annulus, not reach_margin inside
+        (0.18, 0.10, True),  # from 0.08 m: 3 cm beyond the inner edge 0.05 m
+        (0.16, 0.10, False),  # from 0.06 m: inside, but not reach_margin beyond the inner edge
+    ],
+)
+def test_a_drawn_path_must_stay_the_margin_inside_the_annulus(centre, radius, fits) -> None:
+    """The draw's own test (_fits) on one arm, links 0.3 and 0.25 m (annulus 0.05 to 0.55 m),
+    circles about (centre, 0): within 2 cm (reach_margin) of either edge is refused. A margin
+    applied outward would keep paths that leave the reachable annulus's safe inside."""
+    assert RANDOM["reach_margin"] == 0.02
+    path = {"kind": "circle", "center": [centre, 0.0], "radius": radius, "period": 2.0,
+            "phase": 0.0, "direction": "ccw"}  # fmt: skip
+    robot = {"base": [0.0, 0.0], "links": [0.3, 0.25], "elbow": "positive", "trajectory": path}
+    assert _fits([robot], 0.03) is fits

@@ -15,6 +15,7 @@ from scara_qp.study.report import (
     TIMING,
     Table,
     comparison,
+    fmt,
     latex_document,
     latex_escape,
     ranking,
@@ -125,3 +126,24 @@ def test_summary_tex_compiles(tmp_path: Path) -> None:
     log = (tmp_path / "doc.log").read_text(errors="replace")
     assert "Missing character" not in log and "Undefined control sequence" not in log
     assert (tmp_path / "doc.pdf").stat().st_size > 0
+
+
+def test_one_backend_has_no_bold_cell() -> None:
+    """Bold marks the one better value of a column; with one backend there is nothing to be
+    better than (every cell was bold)."""
+    one = runs()[lambda d: d["backend"] == "good"]
+    assert [t.bold for t in comparison(one)] == [set()]
+    assert ranking(one, "default").bold == set()
+
+
+def test_a_backend_that_never_ran_a_step_has_no_time_and_no_bold() -> None:
+    """Every run of `bad` raised (no step, no metric): ranked alone it has no time (it was
+    given 10 x a made-up 1 us, relative time 1, in bold); beside `good` it gets 10 x good's."""
+    df = runs()
+    bad = df["backend"] == "bad"
+    df.loc[bad, list(BETTER)] = float("nan")
+    df.loc[bad, "error"] = "BackendError: rnn: k0 dt = 1e+06 would take ..."
+    alone = ranking(df[bad], "default")
+    assert alone.rows == [["bad", "0.0%", "-", "-", "-", "-"]] and alone.bold == set()
+    both = {r[0]: r for r in ranking(df, "default").rows}
+    assert both["bad"][2] == fmt(10 * BETTER["solve_us_sgm"][0])

@@ -12,6 +12,7 @@ Written out, one control step of the tracking mode from state (x, lam):
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -164,3 +165,61 @@ def test_closed_loop_with_rho_stays_finite(rho: float) -> None:
     trace = simulate(sc, make_backend(f"rnn:k0=1e3,rho={rho}"))
     assert (trace.active > 0).any()
     assert np.isfinite(trace.dq).all() and (trace.fallback == 0).all()
+
+
+def _asymmetric(qp: QP) -> QP:
+    """qp with its lower bound moved to -0.01 ub: a kernel that projected on [-ub, ub] (every
+    builder box is symmetric) gives other answers on it."""
+    return replace(qp, lb=-0.01 * qp.ub)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "numpy"])
+def test_an_asymmetric_box_is_projected_on_its_own_bounds(compiled: bool) -> None:
+    """Tracking steps and the converged answer on a box with lb != -ub: the written-out update
+    and the reference's minimiser, which sits on the lower bound (where [-ub, ub] differs)."""
+    qp = _asymmetric(QPS[0])
+    star = reference_solve(qp).x
+    assert (np.abs(star - qp.lb) < 1e-9).any()  # the lower bound binds: the case that tells
+    net = make_backend(f"rnn:k0=1e3,compiled={compiled}")
+    net.start(DT)
+    x, lam = np.zeros(qp.n), np.zeros(qp.m)
+    for _ in range(3):
+        sol = net.solve(qp)
+        x, lam, _ = written_out(qp, x, lam, 1e3, 1.0)
+        np.testing.assert_allclose(sol.x, x, rtol=0, atol=1e-12)
+    converged = make_backend(f"rnn-converged:eps=1e-9,compiled={compiled}").solve(qp)
+    assert converged.status == "solved"
+    np.testing.assert_allclose(converged.x, star, rtol=0, atol=1e-6)
+
+
+def _without_rows(qp: QP, keep: np.ndarray) -> QP:
+    """qp with only the rows `keep` (their stable ids kept): the rows after a culled one move
+    up a position."""
+    return replace(qp, values=qp.values[keep], columns=qp.columns[keep], index=qp.index[:, keep],
+                   h=qp.h[keep])  # fmt: skip
+
+
+def test_multipliers_follow_the_stable_row_id_when_rows_shift() -> None:
+    """After three steps of a QP, the next QP lacks its first row (culled): the network goes on
+    from each remaining row's own multiplier (by row id), not from the one at its position."""
+    qp = QPS[0]
+    net = make_backend("rnn:k0=1e3")
+    net.start(DT)
+    for _ in range(3):
+        sol = net.solve(qp)
+    keep = np.arange(1, qp.m)
+    assert np.abs(sol.z[keep] - sol.z[:-1]).max() > 1e-3  # by position would differ
+    shifted = _without_rows(qp, keep)
+    x, lam, _ = written_out(shifted, sol.x, sol.z[keep], 1e3, 1.0)
+    after = net.solve(shifted)
+    np.testing.assert_allclose(after.x, x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(after.z, lam, rtol=0, atol=1e-12)
+
+
+def test_converged_mode_never_says_solved_unchecked() -> None:
+    """max_iter below the check interval: the residual is never checked, so the answer is
+    max_iter, however good; checked at every iteration the same QP is solved."""
+    qp = QPS[0]
+    unchecked = make_backend("rnn-converged:max_iter=5,check=10").solve(qp)
+    assert unchecked.status == "max_iter" and unchecked.iterations == 5
+    assert make_backend("rnn-converged:check=1").solve(qp).status == "solved"

@@ -1051,3 +1051,45 @@ def test_qdot_max_wrong_length_names_control_qdot_max(n: int, size: int, tmp_pat
     msg = str(err)
     assert msg.startswith(f"{path}: control.qdot_max: ")
     assert f"{2 * n} numbers (per joint of each robot)" in msg and f"got {size} numbers" in msg
+
+
+def test_a_set_value_is_read_whole_or_refused() -> None:
+    """TOML would stop at a newline: 'duration=1<newline>safety.d0=0.5' must not set duration
+    alone and drop the rest; a string with a newline stays whole."""
+    with pytest.raises(ConfigError, match="one TOML value"):
+        scenario.parse_override("duration=1\nsafety.d0=0.5")
+    assert scenario.parse_override("name=two\nlines") == (["name"], "two\nlines")
+    assert scenario.parse_override("duration=1 # a comment") == (["duration"], 1)
+
+
+def test_integers_python_will_not_read_are_user_errors(tmp_path: Path) -> None:
+    """An integer of 5000 digits in --set or a scenario file: a ConfigError that says so (int()
+    of it raises ValueError inside tomllib); as a family's N, no family's name."""
+    huge = "1" * 5000
+    with pytest.raises(ConfigError, match="more than 4300 digits"):
+        scenario.load("paper-free", [f"duration={huge}"])
+    path = tmp_path / "big.toml"
+    text = scenario.load("paper-free").to_toml()
+    path.write_text(text.replace("duration = 10.0", f"duration = {huge}"))
+    with pytest.raises(ConfigError, match="more than 4300 digits"):
+        scenario.load(str(path))
+    with pytest.raises(ConfigError, match="not a scenario file"):  # N of 19+ digits: no family
+        scenario.load(f"random-{huge}")
+
+
+@pytest.mark.parametrize("name", ["line-٣", "grid-٤", "random-٣:seed=1", "random-3:seed=١"])
+def test_family_names_take_ascii_digits_only(name: str) -> None:
+    """int() reads Arabic-Indic digits, a regex's \\d matches them: 'line-٣' ran as line-3."""
+    with pytest.raises(ConfigError, match="not a scenario file"):
+        scenario.read(name)
+
+
+def test_one_family_scenario_has_one_spelling() -> None:
+    """random-05:seed=03, random-5:seed=3 (and random-5, random-5:seed=0) are one scenario: the
+    registry spells each the one way its generator names it."""
+    from scara_qp.model.families import canonical
+
+    assert canonical("random-05:seed=03") == canonical("random-5:seed=3") == "random-5:seed=3"
+    assert canonical("random-5") == "random-5:seed=0" == scenario.load("random-5").name
+    assert canonical("line-007") == "line-7" and canonical("grid-04") == "grid-4"
+    assert canonical("paper-free") == "paper-free"

@@ -167,3 +167,14 @@ def test_an_unsafe_run_is_no_success_in_the_ranking() -> None:
     rows.loc[bad, "guarded_violation_depth"] = 2 * SAFETY_TOL
     table = {r[0]: r for r in ranking(rows, "default").rows}
     assert table["daqp"][1] == "100.0%" and table["osqp"][1] == "50.0%"
+
+
+def test_zero_failure_bound_counts_runs_not_timing_repeats() -> None:
+    """B, safe on its 4 runs, gets 2 timing repeats of each: still 4 runs, so its bound is the
+    rule of three for n = 4 (over its 12 rows it would claim a bound three times tighter)."""
+    rows = _rows()
+    b = rows[rows["backend"] == "B"]
+    timed = [b.assign(repeat=r, timing_valid=True, solve_us_median=10.0) for r in (1, 2)]
+    stat = statistics(per_run(pd.concat([rows, *timed], ignore_index=True))).set_index("backend")
+    assert stat.loc["B", "runs"] == 4 and stat.loc["B", "timed"] == 8
+    assert stat.loc["B", "unsafe_bound"] == pytest.approx(stats.rule_of_three(4))

@@ -13,7 +13,7 @@ from scara_qp.core.errors import ConfigError
 from scara_qp.model.scenario import load
 from scara_qp.study.environment import provenance
 from scara_qp.study.harness import read_results, reusable, run_sweep
-from scara_qp.study.sweep import population, read_sweep
+from scara_qp.study.sweep import _budgeted, population, read_sweep
 
 BASE = """\
 name = "ids"
@@ -187,3 +187,75 @@ def test_provenance_is_taken_once_per_sweep(tmp_path: Path, monkeypatch) -> None
     path = _write(tmp_path, BASE.format(extra_a=', "safety.d0=0.03"', extra_b=', "safety.d0=0.05"'))
     df = run_sweep(read_sweep(path), tmp_path / "out", keep_traces=False)
     assert len(calls) == 1 and set(df["commit"]) == {"c1"} and len(df) == 2
+
+
+def test_a_group_without_models_runs_each_scenario_files_own_model(tmp_path: Path) -> None:
+    """A scenario file that says safety.model = "capsules" runs as capsules unless its group
+    names models (then as each named one): a default of "points" would override it silently."""
+    capsules = tmp_path / "caps.toml"
+    capsules.write_text(load("paper-encounter", ['safety.model="capsules"']).to_toml())
+    text = f'repeats = 1\n[[group]]\nlabel = "g"\nscenarios = ["{capsules}", "paper-free"]\n'
+    text += 'backends = ["daqp"]\nset = ["duration=0.1"]\n'
+    own = read_sweep(_write(tmp_path, text))
+    assert [(t.scenario, t.model) for t in own.tasks] == [
+        (str(capsules), "capsules"), ("paper-free", "points")
+    ]  # fmt: skip
+    named = read_sweep(_write(tmp_path, text + 'models = ["points", "closest"]\n'))
+    assert sorted(t.model for t in named.tasks if t.scenario == str(capsules)) == [
+        "closest", "points"
+    ]  # fmt: skip
+
+
+def test_a_budget_is_a_running_sum_over_the_groups_scenarios() -> None:
+    """Works 3, 3, 3 against a budget of 7: the first two fit together (6), the third would
+    pass it (9) although alone it fits; 9 fits all three, 2 none."""
+    assert _budgeted([3.0, 3.0, 3.0], 7.0) == 2
+    assert _budgeted([3.0, 3.0, 3.0], 9.0) == 3
+    assert _budgeted([3.0, 3.0, 3.0], 2.0) == 0
+    assert _budgeted([3.0, 3.0, 3.0], None) == 3
+
+
+def test_a_duration_of_many_digits_is_reused(tmp_path: Path) -> None:
+    """duration = 0.0123456789012 s (13 significant digits): the row read back has the key the
+    task has, so a second bench reuses it (stored to 10 digits it would run again forever)."""
+    text = BASE.format(extra_a="", extra_b="").replace("0.2", "0.0123456789012")
+    sweep = read_sweep(_write(tmp_path, text))
+    assert {t.duration for t in sweep.tasks} == {0.0123456789012}
+    run_sweep(sweep, tmp_path / "out", keep_traces=False)
+    again = run_sweep(sweep, tmp_path / "out", keep_traces=False)
+    assert again.attrs["reused"] == 1 and again.attrs["dropped"] == 0
+
+
+def test_two_spellings_of_a_family_name_are_one_run(tmp_path: Path) -> None:
+    """random-02:seed=03 and random-2:seed=3 in one group: one task, named the one way."""
+    text = 'repeats = 1\n[[group]]\nlabel = "g"\nscenarios = ["random-02:seed=03", '
+    text += '"random-2:seed=3"]\nbackends = ["daqp"]\nset = ["duration=0.1"]\n'
+    assert [t.scenario for t in read_sweep(_write(tmp_path, text)).tasks] == ["random-2:seed=3"]
+
+
+def test_a_sweep_with_an_integer_python_will_not_read_is_a_user_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="more than 4300 digits"):
+        read_sweep(_write(tmp_path, BASE.replace("repeats = 1", "repeats = " + "9" * 5000)))
+
+
+def test_failed_rows_run_again_are_not_called_other_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run that failed is run again by the next bench: README counts it as such, never
+    among the earlier rows 'not reused (other settings, code or version)'."""
+    from scara_qp.study.publish import _provenance
+
+    sweep = read_sweep(_write(tmp_path, BASE.format(extra_a="", extra_b="")))
+    real = harness.simulate
+
+    def fails(*args, **kwargs):
+        raise MemoryError("transient")
+
+    monkeypatch.setattr(harness, "simulate", fails)
+    assert (run_sweep(sweep, tmp_path / "out", keep_traces=False)["error"] != "").all()
+    monkeypatch.setattr(harness, "simulate", real)
+    again = run_sweep(sweep, tmp_path / "out", keep_traces=False)
+    assert (again["error"] == "").all()
+    assert again.attrs["rerun"] == 1 and again.attrs["dropped"] == 0
+    text = _provenance(again, sweep)
+    assert "1 earlier failed runs run again; 0 earlier rows not reused" in text

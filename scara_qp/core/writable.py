@@ -30,10 +30,22 @@ def _nearest_folder(path: Path, flag: str, given: str) -> Path:
     return existing
 
 
+NAME_MAX = 255  # [bytes] the longest name in a path on common file systems (ext4, APFS, NTFS)
+
+
 def _not_empty(given: str, flag: str, what: str) -> Path:
     if not given.strip():
         raise ConfigError(flag, repr(given), f"empty path; name the {what} to write")
-    return Path(given)
+    path = Path(given)
+    size = max(len(os.fsencode(part)) for part in path.parts)
+    if size > NAME_MAX:  # checked first: a bench would have made the folders above it
+        shown = given if len(given) <= 80 else f"{given[:40]}...{given[-20:]}"
+        raise ConfigError(
+            flag,
+            shown,
+            f"a name in it is {size} bytes, longer than the file system allows ({NAME_MAX})",
+        )
+    return path
 
 
 def out_folder(

@@ -14,12 +14,14 @@ from typing import Any
 class Family:
     """A family of generated scenarios. `build(match, src)` returns the raw scenario table for a
     name that `pattern` matched in full (src: the name, for error messages); `describe` is the
-    phrase that lists the family in messages and `scara-qp list`."""
+    phrase that lists the family in messages and `scara-qp list`; `spell(match)` is the name's
+    one spelling (random-05:seed=03 and random-5:seed=3 are one scenario, so one run key)."""
 
     name: str
     pattern: re.Pattern[str]
     build: Callable[[re.Match[str], str], dict[str, Any]]
     describe: str
+    spell: Callable[[re.Match[str]], str]
 
 
 FAMILIES: dict[str, Family] = {}
@@ -38,6 +40,15 @@ def resolve(spec: str) -> dict[str, Any] | None:
         if match:
             return family.build(match, spec)
     return None
+
+
+def canonical(spec: str) -> str:
+    """The one spelling of a family's name (spec itself if no family matches)."""
+    for family in FAMILIES.values():
+        match = family.pattern.fullmatch(spec)
+        if match:
+            return family.spell(match)
+    return spec
 
 
 def describe() -> str:

@@ -285,27 +285,31 @@ def random_markdown() -> str:
     return "\n".join(lines)
 
 
+_DIGITS = "([0-9]{1,18})"  # ASCII digits only (\d also takes other scripts' digits)
 register_family(
     Family(
         "line",
-        re.compile(r"line-(\d+)"),
+        re.compile(rf"line-{_DIGITS}"),
         lambda m, src: generated("line", int(m.group(1)), src),
         f"line-N (N = {N_MIN}..{N_MAX})",
+        lambda m: f"line-{int(m.group(1))}",
     )
 )
 register_family(
     Family(
         "grid",
-        re.compile(r"grid-(\d+)"),
+        re.compile(rf"grid-{_DIGITS}"),
         lambda m, src: generated("grid", int(m.group(1)), src),
         f"grid-N (N = {N_MIN}..{N_MAX})",
+        lambda m: f"grid-{int(m.group(1))}",
     )
 )
 register_family(
     Family(
         "random",
-        re.compile(r"random-(\d+)(?::seed=(\d+))?"),
+        re.compile(rf"random-{_DIGITS}(?::seed={_DIGITS})?"),
         lambda m, src: random_scenario(int(m.group(1)), int(m.group(2) or 0), src),
         f"random-N[:seed=S] (N = {RANDOM_N[0]}..{RANDOM_N[1]}, S >= 0; seed 0 if omitted)",
+        lambda m: f"random-{int(m.group(1))}:seed={int(m.group(2) or 0)}",
     )
 )

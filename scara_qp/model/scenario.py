@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import copy
+import errno
 import json
 import math
 import os
 import re
+import sys
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -344,11 +346,11 @@ def read(spec: str) -> tuple[dict[str, Any], str]:
             f"empty scenario name; give a TOML file, a preset or {families.describe()}",
         )
     path = Path(spec)
-    if spec.endswith(".toml") or path.exists():
-        return _parse(read_text(path, "scenario"), spec), spec
+    if spec.endswith(".toml") or _exists(path):
+        return parse_toml(read_text(path, "scenario"), spec), spec
     if spec in preset_names():
         text = (resources.files("scara_qp.model") / "presets" / f"{spec}.toml").read_text()
-        return _parse(text, f"preset {spec}"), f"preset {spec}"
+        return parse_toml(text, f"preset {spec}"), f"preset {spec}"
     raw = families.resolve(spec)
     if raw is not None:
         return raw, spec
@@ -359,6 +361,16 @@ def read(spec: str) -> tuple[dict[str, Any], str]:
         + ", ".join(preset_names())
         + f"; generated: {families.describe()}",
     )
+
+
+def _exists(path: Path) -> bool:
+    """path.exists(), False for a name too long to be a file (a 5000-digit random-N)."""
+    try:
+        return path.exists()
+    except OSError as e:
+        if e.errno == errno.ENAMETOOLONG:
+            return False
+        raise
 
 
 def read_text(path: Path, what: str) -> str:
@@ -374,23 +386,36 @@ def read_text(path: Path, what: str) -> str:
         raise ConfigError(str(path), "", f"not a readable UTF-8 TOML file ({e})") from None
 
 
-def _parse(text: str, src: str) -> dict[str, Any]:
+def parse_toml(text: str, src: str) -> dict[str, Any]:
+    """The table of a TOML text; a ConfigError naming src for bad syntax and for an integer
+    Python will not read (over sys.get_int_max_str_digits() digits)."""
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(src, "", f"TOML syntax error: {e}") from None
+    except ValueError:  # int() of a too-long integer, inside tomllib
+        raise ConfigError(src, "", _TOO_LONG.format(sys.get_int_max_str_digits())) from None
+
+
+_TOO_LONG = "an integer of more than {} digits (more than Python reads)"
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:
-    """'section.key=value' -> (['section', 'key'], value); value is read as TOML, else a string."""
+    """'section.key=value' -> (['section', 'key'], value); value is read as one TOML value
+    (all of it: a newline does not end it), else as the string it is."""
     key, sep, value = item.partition("=")
     if not sep or not key.strip():
         raise ConfigError("--set", item, "must look like section.key=value")
     try:
-        parsed = tomllib.loads(f"v = {value}")["v"]
+        table = tomllib.loads(f"v = {value}")
     except tomllib.TOMLDecodeError:
-        parsed = value
-    return key.strip().split("."), parsed
+        table = {"v": value}
+    except ValueError:
+        limit = sys.get_int_max_str_digits()
+        raise ConfigError("--set", f"{key}=...", _TOO_LONG.format(limit)) from None
+    if list(table) != ["v"]:  # 'duration=1\nsafety.d0=0.5' would set duration alone
+        raise ConfigError("--set", item, "the value must be one TOML value (no second line)")
+    return key.strip().split("."), table["v"]
 
 
 def apply_overrides(raw: dict[str, Any], overrides: list[str]) -> dict[str, Any]:

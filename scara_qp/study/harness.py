@@ -115,7 +115,7 @@ def read_results(path: Path) -> pd.DataFrame:
         text = verify_rows(path.read_text(encoding="utf-8"), path)
         header = next(csv.reader(io.StringIO(text)), [])
         conv = {c: str for c in TEXT_COLUMNS if c in header}  # digits stay text
-        df = pd.read_csv(io.StringIO(text), converters=conv)
+        df = pd.read_csv(io.StringIO(text), converters=conv, float_precision="round_trip")
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error) as e:
         raise ResultsError(
             f"{path}: not a readable results table ({e}); move it away or pick another --out"
@@ -184,7 +184,10 @@ def run_sweep(
         _write(df, path)
     df.attrs["reused"] = len(finished)
     df.attrs["reused_from"] = sorted(set(done[reuse]["commit"].astype(str)))
-    df.attrs["dropped"] = int((~reuse).sum())
+    keys = {t.key for t in sweep.tasks}
+    rerun = [r["error"] != "" and run_key(r) in keys for r in done[~reuse].to_dict("records")]
+    df.attrs["rerun"] = sum(rerun)  # failed rows of this sweep's runs: run again, not dropped
+    df.attrs["dropped"] = int((~reuse).sum()) - sum(rerun)
     return df
 
 
@@ -243,7 +246,9 @@ def _write(df: pd.DataFrame, path: Path) -> float:
     is on disk), then WRITE_SHARE of the wall time at most goes to rewriting it (what a kill
     then loses is the rows of that interval, which a resume runs again)."""
     start = time.monotonic()
-    atomic_write(path, sign_rows(_canonical(df).to_csv(index=False, float_format="%.10g")))
+    table = _canonical(df)
+    table = table.assign(duration=[repr(float(v)) for v in table["duration"]])  # a key: exact
+    atomic_write(path, sign_rows(table.to_csv(index=False, float_format="%.10g")))
     now = time.monotonic()
     spent = now - start
     return now + spent / WRITE_SHARE if spent > THROTTLE_FROM else now

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,17 @@ How to read these tables:
 """
 
 
+def figure_path(folder: Path, *parts: str) -> Path:
+    """The path (no suffix) of a figure named by parts joined by '_': as written where every
+    character is file-name-safe ASCII and it is short, else its safe characters, cut to 100,
+    and 8 hex digits of the exact text ('a b.toml' and 'a_b.toml' stay two figures)."""
+    text = "_".join(parts)
+    safe = "".join(c if c.isascii() and c.isalnum() or c in "-_.=" else "_" for c in text)
+    if safe == text and len(text) <= 120:
+        return folder / text
+    return folder / f"{safe[:100]}-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+
+
 def _trace_of(out: Path, row: pd.Series):
     """The trace kept for a summary row, or None."""
     path = run_file(out / "runs", run_key(row), ".npz")
@@ -68,11 +80,11 @@ def figures(
                 continue
             traces[backend] = tr
             if per_backend:
-                path = run_file(figdir, f"{scen}_{model}_{backend}", "")
+                path = figure_path(figdir, scen, model, backend)
                 made += plots.save(plots.paper_panels(tr), path, formats)
         if len(traces) > 1:
             fig = plots.compare_panels(traces)
-            made += plots.save(fig, run_file(figdir, f"{scen}_{model}_compare", ""), formats)
+            made += plots.save(fig, figure_path(figdir, scen, model, "compare"), formats)
         times = {}
         for backend in traces:
             timed = part[(part["backend"] == backend) & part["timing_valid"].astype(bool)]
@@ -83,7 +95,7 @@ def figures(
                 times[backend] = np.concatenate(series)
         if times:
             fig = plots.runtime_distribution(times, f"{scen}, {model}: solve time per step")
-            made += plots.save(fig, run_file(figdir, f"{scen}_{model}_runtime", ""), formats)
+            made += plots.save(fig, figure_path(figdir, scen, model, "runtime"), formats)
     rnn = ok[ok["backend"].str.match(r"^rnn(:|$)") & (ok["repeat"] == 0)]
     for (scen, model), part in rnn.groupby(["scenario", "model"], sort=False):
         specs = list(dict.fromkeys(part["backend"]))
@@ -94,7 +106,7 @@ def figures(
                 if tr is not None:
                     traces[spec] = tr
             fig = plots.k0_comparison(traces)
-            made += plots.save(fig, run_file(figdir, f"{scen}_{model}_k0", ""), formats)
+            made += plots.save(fig, figure_path(figdir, scen, model, "k0"), formats)
     return made
 
 
@@ -124,7 +136,7 @@ def population_figures(
             refs = part[~rnn]  # every other backend, rnn-converged included
             figs["frontier"] = population_plots.safety_frontier(part[rnn], refs)
         for what, fig in figs.items():
-            made += plots.save(fig, run_file(figdir, f"{name}_{what}", ""), formats)
+            made += plots.save(fig, figure_path(figdir, name, what), formats)
     return made
 
 
@@ -190,11 +202,13 @@ def _provenance(df: pd.DataFrame, sweep: Sweep) -> str:
         )
     reused = df.attrs.get("reused", 0)
     dropped = df.attrs.get("dropped", 0)
-    if reused or dropped:
+    rerun = df.attrs.get("rerun", 0)
+    if reused or dropped or rerun:
         commits = ", ".join(f"`{c}`" for c in df.attrs.get("reused_from", []))
         lines.append(
             f"- {reused} of {len(df)} rows reused from an earlier run of this sweep"
             + (f" (commit {commits})" if reused else "")
+            + (f"; {rerun} earlier failed runs run again" if rerun else "")
             + f"; {dropped} earlier rows not reused (other settings, code or version)"
         )
     else:

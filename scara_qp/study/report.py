@@ -129,9 +129,10 @@ def fmt(v: float) -> str:
 
 def unique_best(values: list[float], sense: str) -> int | None:
     """The index of the best value (sense 'min' or 'max') when exactly one value shows it at
-    the digits fmt prints, else None (a tie, or nothing finite): only that cell is bold."""
+    the digits fmt prints, else None (a tie, or fewer than two values to compare: one
+    backend's cells are not best of anything): only that cell is bold."""
     finite = [(k, v) for k, v in enumerate(values) if v is not None and not math.isnan(v)]
-    if not finite:
+    if len(finite) < 2:
         return None
     pick = min if sense == "min" else max
     best = fmt(pick(v for _, v in finite))
@@ -217,9 +218,9 @@ def ranking(df: pd.DataFrame, profile: str) -> Table:
     unsafe = ~(rows_of["guarded_violation_depth"].fillna(np.inf) <= SAFETY_TOL)
     timing = rows_of[rows_of["timing_valid"].astype(bool)]
     acc = rows_of[rows_of["repeat"] == 0]
-    worst = (
-        float(np.nanmax(timing["solve_us_sgm"])) if timing["solve_us_sgm"].notna().any() else 1.0
-    )
+    # a failed run's time: 10x the slowest measured one; none measured, no time (not 10 us)
+    measured = timing["solve_us_sgm"].dropna()
+    worst = float(measured.max()) if len(measured) else np.nan
     shift = {"time": SHIFT_US, "primal": CHECK_TOL[profile], "dual": CHECK_TOL[profile]}
     stats = []
     for backend in ranked:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -22,7 +21,8 @@ from ..backends import PROFILES, available, make_backend
 from ..core.errors import ConfigError, ScaraQPError
 from ..model import schema as s
 from ..model.generate import RANDOM_N
-from ..model.scenario import MODELS, Scenario, load, parse_override, read_text
+from ..model.families import canonical
+from ..model.scenario import MODELS, Scenario, load, parse_override, parse_toml, read_text
 
 KEY_FIELDS = (
     "scenario",
@@ -175,7 +175,7 @@ GROUP = {
     "label": (s.text, s.REQUIRED),
     "scenarios": (_strings, None),
     "population": (lambda v, src, f: v, None),
-    "models": (_strings, ["points"]),
+    "models": (_strings, None),  # None: each scenario's own safety.model
     "backends": (_strings, ["all"]),
     "options": (_axes, {}),
     "profiles": (_strings, ["default"]),
@@ -279,7 +279,7 @@ def _variants(group: dict[str, Any], src: str, where: str) -> list[list[str]]:
 def _scenarios(group: dict[str, Any], src: str, where: str) -> tuple[list[str], list[str], str]:
     """The group's scenario names, the population each is drawn from ('' for named ones), and
     a description of them all."""
-    names = list(group.get("scenarios") or [])
+    names = [canonical(name) for name in group.get("scenarios") or []]  # one spelling
     member = [""] * len(names)
     what = ", ".join(names)
     if group.get("population") is not None:
@@ -304,11 +304,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
     anything runs."""
     src = path or default_path()
     text = read_text(Path(src), "sweep")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(src, "", f"TOML syntax error: {e}") from None
-    top = s.table(raw, TOP, src, "")
+    top = s.table(parse_toml(text, src), TOP, src, "")
     if not isinstance(top["group"], list) or not top["group"]:
         raise ConfigError(src, "group", "must be a non-empty array of tables [[group]]")
     tasks: dict[str, Task] = {}
@@ -318,7 +314,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
         where = f"group[{g}]"
         group = s.table(group_raw, GROUP, src, where)
         for field, allowed in (("models", MODELS), ("profiles", tuple(PROFILES))):
-            for k, item in enumerate(group[field]):
+            for k, item in enumerate(group.get(field) or ()):
                 if item not in allowed:
                     raise ConfigError(
                         src, f"{where}.{field}[{k}]", f"must be one of {', '.join(allowed)}"
@@ -334,7 +330,8 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
         described.append((group["label"], what))
         repeats = group.get("repeats") or top["repeats"]
         timed = group.get("timing_scenarios") or len(names)
-        for overrides, model in itertools.product(_variants(group, src, where), group["models"]):
+        models = group.get("models") or [None]
+        for overrides, model in itertools.product(_variants(group, src, where), models):
             loaded = []
             for k, name in enumerate(names):
                 try:
@@ -356,7 +353,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                             group["label"],
                             spec,
                             variant,
-                            model,
+                            model or ",".join(dict.fromkeys(sc.model for sc in loaded)),
                             runs,
                             len(loaded),
                             work,
@@ -368,7 +365,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                         if rep > 0 and k >= timed:
                             continue
                         task = Task(
-                            (group["label"],), name, variant, model, spec, prof, rep,
+                            (group["label"],), name, variant, sc.model, spec, prof, rep,
                             tuple(overrides), sc.duration, sc.n_steps, quick,
                             group["reference"] and rep == 0, digest(sc), member[k],
                         )  # fmt: skip

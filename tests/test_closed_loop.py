@@ -123,9 +123,9 @@ def test_advance_applies_clipped_command_and_records() -> None:
 
 def test_the_reference_path_is_recorded_at_each_steps_own_time() -> None:
     """trace.ref[k] is r_d(k dt), written out for paper-encounter's circles (c + r u(phase
-    +- 2 pi t / T), + for ccw), and the tracking error of step k is |ee[k] - r_d(k dt)|: at step 0 the
-    arms start on their paths (q0 by inverse kinematics of r_d(0)), so it is 0 there. A path
-    recorded a step late would be off by the distance one step moves (about 0.15 mm)."""
+    +- 2 pi t / T), + for ccw); the arms start on their paths (q0 by inverse kinematics of
+    r_d(0)), so step 0's tracking error is 0. A path recorded a step late would be off by the
+    distance one step moves (about 0.15 mm)."""
     sc = scenario.load("paper-encounter", ["duration=0.02"])
     tr = simulate(sc, make_backend("daqp"))
     raw = scenario.read("paper-encounter")[0]

@@ -115,7 +115,7 @@ def read_results(path: Path) -> pd.DataFrame:
         text = verify_rows(path.read_text(encoding="utf-8"), path)
         header = next(csv.reader(io.StringIO(text)), [])
         conv = {c: str for c in TEXT_COLUMNS if c in header}  # digits stay text
-        df = pd.read_csv(io.StringIO(text), converters=conv, float_precision="round_trip")
+        df = pd.read_csv(io.StringIO(text), converters=conv)  # reads repr() back exactly
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error) as e:
         raise ResultsError(
             f"{path}: not a readable results table ({e}); move it away or pick another --out"

@@ -20,8 +20,8 @@ from typing import Any
 from ..backends import PROFILES, available, make_backend
 from ..core.errors import ConfigError, ScaraQPError
 from ..model import schema as s
-from ..model.generate import RANDOM_N
 from ..model.families import canonical
+from ..model.generate import RANDOM_N
 from ..model.scenario import MODELS, Scenario, load, parse_override, parse_toml, read_text
 
 KEY_FIELDS = (

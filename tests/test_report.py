@@ -14,6 +14,7 @@ from scara_qp.study.report import (
     LATEX_PACKAGES,
     TIMING,
     Table,
+    combine,
     comparison,
     fmt,
     latex_document,
@@ -147,3 +148,15 @@ def test_a_backend_that_never_ran_a_step_has_no_time_and_no_bold() -> None:
     assert alone.rows == [["bad", "0.0%", "-", "-", "-", "-"]] and alone.bold == set()
     both = {r[0]: r for r in ranking(df, "default").rows}
     assert both["bad"][2] == fmt(10 * BETTER["solve_us_sgm"][0])
+
+
+def test_timing_columns_are_the_median_over_timing_repeats_accuracy_from_repeat_0() -> None:
+    """good's timing repeats take 1, 2 and 9 us (median 2, mean 4); its accuracy run (repeat
+    0) has tracking 1 mm while a timing repeat says 5 mm: the table shows 2 us and 1 mm."""
+    df = runs()
+    good = df[(df["backend"] == "good") & (df["repeat"] == 1)]
+    timed = [good.assign(repeat=r, solve_us_median=v, tracking_rms=5e-3) for r, v in
+             ((1, 1.0), (2, 2.0), (3, 9.0))]  # fmt: skip
+    df = pd.concat([df[~df.index.isin(good.index)], *timed], ignore_index=True)
+    line = combine(df).set_index("backend").loc["good"]
+    assert line["solve_us_median"] == 2.0 and line["tracking_rms"] == BETTER["tracking_rms"][0]

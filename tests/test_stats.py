@@ -178,3 +178,29 @@ def test_zero_failure_bound_counts_runs_not_timing_repeats() -> None:
     stat = statistics(per_run(pd.concat([rows, *timed], ignore_index=True))).set_index("backend")
     assert stat.loc["B", "runs"] == 4 and stat.loc["B", "timed"] == 8
     assert stat.loc["B", "unsafe_bound"] == pytest.approx(stats.rule_of_three(4))
+
+
+def test_a_step_succeeds_only_solved_within_tolerance_and_without_fallback() -> None:
+    """step_success clause by clause, one step each: said solved (or tracking), primal and dual
+    residuals at most tol (no duals reported: judged without them), no fallback applied."""
+    from types import SimpleNamespace
+
+    from scara_qp.study.harness import step_success
+
+    steps = [  # status, primal, dual, fallback, success
+        ("solved", 1e-9, 1e-9, 0, True),
+        ("solved", 1e-9, np.nan, 0, True),  # a backend without duals
+        ("tracking", 1e-9, 1e-9, 0, True),
+        ("inaccurate", 1e-9, 1e-9, 0, False),
+        ("solved", 2e-6, 1e-9, 0, False),
+        ("solved", np.nan, 1e-9, 0, False),
+        ("solved", 1e-6, 1e-6, 0, True),  # at the tolerance
+        ("solved", 1e-9, 2e-6, 0, False),
+        ("solved", 1e-9, 1e-9, 1, False),  # the simulator replaced the answer
+    ]
+    status, primal, dual, fb, want = zip(*steps, strict=True)
+    trace = SimpleNamespace(
+        status=np.array(status, dtype=object), primal=np.array(primal), dual=np.array(dual),
+        fallback=np.array(fb),
+    )  # fmt: skip
+    assert step_success(trace, 1e-6).tolist() == list(want)

@@ -122,7 +122,9 @@ def test_mat_loads_with_scipy_and_resolves(tmp_path: Path) -> None:
 
 def test_parquet_is_a_qpbenchmark_test_set(tmp_path: Path) -> None:
     """qpbenchmark's own ParquetTestSet reads the file; every problem, solved through qpsolvers,
-    gives the command the run applied."""
+    gives the command the run applied. Without culling every step has 24 rows of 6 variables
+    (G not square): each problem's G and h are exactly the npz dump's, row-major (a
+    transposed G has the same size and, on rows that never bind, the same answers)."""
     pytest.importorskip("pyarrow")
     ParquetTestSet = pytest.importorskip("qpbenchmark.parquet_test_set").ParquetTestSet
 
@@ -131,13 +133,19 @@ def test_parquet_is_a_qpbenchmark_test_set(tmp_path: Path) -> None:
         title = "scara-qp"
         sparse_only = False
 
-    problems = list(Sequence(dump(tmp_path, "parquet")))
-    x = load_npz(dump(tmp_path, "npz"))["x"]
+    uncull = ("--set", "safety.cull=false")
+    problems = list(Sequence(dump(tmp_path, "parquet", *uncull)))
+    d = load_npz(dump(tmp_path, "npz", *uncull))
+    x, off = d["x"], d["row_offsets"]
     assert [p.name for p in problems] == [f"{SCENARIO}_points_{k:05d}" for k in range(S)]
     for k, problem in enumerate(problems):
         sol = qpsolvers.solve_problem(problem, solver="quadprog")
         assert sol.found, k
         np.testing.assert_allclose(sol.x, x[k], atol=1e-6, err_msg=f"step {k}")
+        G = d["G"][off[k] : off[k + 1]]
+        assert G.shape == (24, 2 * N)
+        np.testing.assert_array_equal(problem.G, G, err_msg=f"step {k}")
+        np.testing.assert_array_equal(problem.h, d["h"][off[k] : off[k + 1]])
 
 
 def test_format_from_the_suffix(tmp_path: Path) -> None:
@@ -194,28 +202,6 @@ def test_bench_figure_format_is_checked_first(tmp_path: Path, capsys: pytest.Cap
     assert main(["bench", "--out", str(out), "--format", "png,jpg"]) == 2
     assert "--format: png,jpg: comma-separated, of png, pdf, svg" in capsys.readouterr().err
     assert not out.exists()
-
-
-def test_parquet_G_is_each_steps_rows_not_their_transpose(tmp_path: Path) -> None:
-    """Without culling every step has 24 rows of 6 variables (G not square): qpbenchmark's
-    reader gives back exactly each step's G and h of the npz dump, row-major."""
-    pytest.importorskip("pyarrow")
-    ParquetTestSet = pytest.importorskip("qpbenchmark.parquet_test_set").ParquetTestSet
-
-    class Sequence(ParquetTestSet):
-        description = "scara-qp sequence"
-        title = "scara-qp"
-        sparse_only = False
-
-    uncull = ("--set", "safety.cull=false")
-    problems = list(Sequence(dump(tmp_path, "parquet", *uncull)))
-    d = load_npz(dump(tmp_path, "npz", *uncull))
-    off = d["row_offsets"]
-    for k, problem in enumerate(problems):
-        G = d["G"][off[k] : off[k + 1]]
-        assert G.shape == (24, 2 * N)
-        np.testing.assert_array_equal(problem.G, G, err_msg=f"step {k}")
-        np.testing.assert_array_equal(problem.h, d["h"][off[k] : off[k + 1]])
 
 
 def test_the_convention_is_the_one_the_arrays_follow(tmp_path: Path) -> None:

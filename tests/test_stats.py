@@ -204,3 +204,14 @@ def test_a_step_succeeds_only_solved_within_tolerance_and_without_fallback() -> 
         fallback=np.array(fb),
     )  # fmt: skip
     assert step_success(trace, 1e-6).tolist() == list(want)
+
+
+def test_with_no_shared_instance_the_backend_with_fewest_is_left_out() -> None:
+    """daqp ran x, y, z, osqp x, y and clarabel z only: no instance all three ran, so clarabel
+    (fewest) is left out and daqp and osqp are ranked on x and y."""
+    rows = _ranking_rows()
+    rows = rows[rows["backend"] != "rnn:k0=1000.0"]
+    extra = rows[(rows["backend"] == "daqp") & (rows["scenario"] == "z")]
+    rows = pd.concat([rows, extra.assign(backend="clarabel")], ignore_index=True)
+    ranked, common, left = contestants(rows)
+    assert ranked == ["daqp", "osqp"] and left == ["clarabel"] and len(common) == 2

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import scara_qp.study.harness as harness
@@ -259,3 +260,36 @@ def test_failed_rows_run_again_are_not_called_other_settings(
     assert again.attrs["rerun"] == 1 and again.attrs["dropped"] == 0
     text = _provenance(again, sweep)
     assert "1 earlier failed runs run again; 0 earlier rows not reused" in text
+
+
+def test_rows_without_provenance_columns_are_reused_nowhere(tmp_path: Path) -> None:
+    """An older version's table (no version, commit, code columns) has the sweep's keys and no
+    error, yet none of its rows may stand for a run of today's code."""
+    sweep = read_sweep(_one(tmp_path))
+    done = run_sweep(sweep, tmp_path / "out", keep_traces=False)
+    assert reusable(done, sweep).all()
+    assert not reusable(done.drop(columns=["version", "commit", "code"]), sweep).any()
+
+
+def test_solve_time_sgm_leaves_out_the_warm_up_steps(tmp_path: Path, monkeypatch) -> None:
+    """The first WARMUP_STEPS steps take 1 s each (JIT, caches): solve_us_sgm is the shifted
+    geometric mean of the other steps' solve times only."""
+    from dataclasses import replace
+
+    from scara_qp.simulation.metrics import WARMUP_STEPS
+
+    real = harness.simulate
+    times = {}
+
+    def slow_start(*args, **kwargs):
+        trace = real(*args, **kwargs)
+        ns = np.arange(trace.n_steps) * 1000 + 5000
+        ns[:WARMUP_STEPS] = 10**9
+        times["after"] = ns[WARMUP_STEPS:] / 1e3
+        return replace(trace, solve_ns=ns)
+
+    monkeypatch.setattr(harness, "simulate", slow_start)
+    row = run_sweep(read_sweep(_one(tmp_path)), tmp_path / "out", keep_traces=False).iloc[0]
+    assert row["solve_us_sgm"] == pytest.approx(
+        harness.shifted_geomean(times["after"], harness.SHIFT_US), rel=1e-12
+    )

@@ -557,3 +557,18 @@ def test_shifted_geomean_hand() -> None:
     assert harness.shifted_geomean(np.array([5.0, 5.0]), 10.0) == pytest.approx(5.0)
     assert math.isnan(harness.shifted_geomean(np.array([np.nan]), 10.0))
     assert math.isnan(harness.shifted_geomean(np.array([]), 10.0))
+
+
+def test_a_row_within_the_active_tolerance_counts_as_active() -> None:
+    """violation_and_active against numpy: x puts row 0 at G x = h - tol / 2 (active: within
+    tol of its bound, though not violated); the count is every row with G x >= h - tol."""
+    from conftest import random_qps
+
+    from scara_qp.backends.kkt import violation_and_active
+
+    tol = 1e-6
+    qp = next(q for q in random_qps(cull=False, count=5) if q.m)
+    g = qp.G[0]
+    x = g * (qp.h[0] - tol / 2) / (g @ g)
+    _, active = violation_and_active(qp, x, tol)
+    assert active == int((qp.G @ x - qp.h >= -tol).sum()) >= 1

@@ -215,3 +215,11 @@ def test_with_no_shared_instance_the_backend_with_fewest_is_left_out() -> None:
     rows = pd.concat([rows, extra.assign(backend="clarabel")], ignore_index=True)
     ranked, common, left = contestants(rows)
     assert ranked == ["daqp", "osqp"] and left == ["clarabel"] and len(common) == 2
+
+
+def test_a_timing_repeat_that_failed_is_not_timed() -> None:
+    """A's second timing repeat raised: it has no times, so A still has 2 timed runs."""
+    rows = _rows()
+    failed = rows[rows["timing_valid"]].iloc[:1].assign(repeat=2, error="MemoryError: x")
+    stat = statistics(per_run(pd.concat([rows, failed], ignore_index=True)))
+    assert stat.set_index("backend").loc["A", "timed"] == 2

@@ -293,3 +293,23 @@ def test_solve_time_sgm_leaves_out_the_warm_up_steps(tmp_path: Path, monkeypatch
     assert row["solve_us_sgm"] == pytest.approx(
         harness.shifted_geomean(times["after"], harness.SHIFT_US), rel=1e-12
     )
+
+
+def test_a_profile_does_not_override_a_tolerance_the_spec_gives(tmp_path: Path) -> None:
+    """profiles = ["high"] sets eps = 1e-9 on osqp, but not on "osqp:eps=0.001", which keeps
+    its own (the spec is what the row says ran)."""
+    text = BASE.format(extra_a="", extra_b="").split('[[group]]\nlabel = "b"')[0]
+    text = text.replace('backends = ["daqp"]', 'backends = ["osqp", "osqp:eps=0.001"]')
+    sweep = read_sweep(_write(tmp_path, text + 'profiles = ["high"]\n'))
+    eps = {t.backend: harness.task_backend(t).settings["eps"] for t in sweep.tasks}
+    assert eps == {"osqp": 1e-9, "osqp:eps=0.001": 0.001}
+
+
+def test_quick_shrinks_a_budget_with_its_population(tmp_path: Path) -> None:
+    """8 scenarios of rnn work 1e4 each (k0 duration) under a budget of 4.5e4: 4 run. --quick
+    keeps 2 of them (quick_population) and the budget's share, 4.5e4 x 2 / 8: 1 of the 2 runs,
+    as in the full sweep, where the whole budget would run both."""
+    text = 'repeats = 1\nquick_population = 2\n[[group]]\nlabel = "p"\nbackends = ["rnn"]\n'
+    text += 'population = { robots = [2, 2], count = 8 }\nset = ["duration=0.1"]\nbudget = 4.5e4\n'
+    quick = read_sweep(_write(tmp_path, text), quick=True)
+    assert len(quick.tasks) == 1 and quick.subsets[0].runs == 1 and quick.subsets[0].of == 2

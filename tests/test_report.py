@@ -301,7 +301,7 @@ def test_a_backend_that_never_ran_a_step_has_no_time_and_no_bold() -> None:
     df.loc[bad, list(BETTER)] = float("nan")
     df.loc[bad, "error"] = "BackendError: rnn: k0 dt = 1e+06 would take ..."
     alone = ranking(df[bad], "default")
-    assert alone.rows == [["bad", "0.0%", "-", "-", "-", "-"]] and alone.bold == set()
+    assert alone.rows == [["bad", "0.0%", DASH, DASH, DASH, DASH]] and alone.bold == set()
     both = {r[0]: r for r in ranking(df, "default").rows}
     assert both["bad"][2] == fmt(10 * BETTER["solve_us_sgm"][0])
 

@@ -300,20 +300,23 @@ def random_markdown() -> str:
     return "\n".join(lines)
 
 
+_DIGITS = "([0-9]{1,18})"  # ASCII digits only (\d also takes other scripts' digits)
 register_family(
     Family(
         "line",
-        re.compile(r"line-(\d+)"),
+        re.compile(rf"line-{_DIGITS}"),
         lambda m, src: generated("line", int(m.group(1)), src),
         f"line-N (N = {N_MIN}..{N_MAX})",
+        lambda m: f"line-{int(m.group(1))}",
     )
 )
 register_family(
     Family(
         "grid",
-        re.compile(r"grid-(\d+)"),
+        re.compile(rf"grid-{_DIGITS}"),
         lambda m, src: generated("grid", int(m.group(1)), src),
         f"grid-N (N = {N_MIN}..{N_MAX})",
+        lambda m: f"grid-{int(m.group(1))}",
     )
 )
 
@@ -324,9 +327,10 @@ def seeded_family(
     """The family NAME-N[:seed=S] of draw(N, S, src) -> raw table (seed 0 if omitted)."""
     return Family(
         name,
-        re.compile(name + r"-(\d+)(?::seed=(\d+))?"),
+        re.compile(rf"{name}-{_DIGITS}(?::seed={_DIGITS})?"),
         lambda m, src: draw(int(m.group(1)), int(m.group(2) or 0), src),
         f"{name}-N[:seed=S] (N = {robots[0]}..{robots[1]}, S >= 0; seed 0 if omitted)",
+        lambda m: f"{name}-{int(m.group(1))}:seed={int(m.group(2) or 0)}",
     )
 
 

@@ -340,9 +340,9 @@ def ranking(df: pd.DataFrame, profile: str) -> Table:
     unsafe = ~(rows_of["guarded_violation_depth"].fillna(np.inf) <= SAFETY_TOL)
     timing = rows_of[rows_of["timing_valid"].astype(bool)]
     acc = rows_of[rows_of["repeat"] == 0]
-    worst = (
-        float(np.nanmax(timing["solve_us_sgm"])) if timing["solve_us_sgm"].notna().any() else 1.0
-    )
+    # a failed run's time: 10x the slowest measured one; none measured, no time (not 10 us)
+    measured = timing["solve_us_sgm"].dropna()
+    worst = float(measured.max()) if len(measured) else np.nan
     shift = {"time": SHIFT_US, "primal": CHECK_TOL[profile], "dual": CHECK_TOL[profile]}
     stats = []
     for backend in ranked:

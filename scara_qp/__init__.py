@@ -5,14 +5,20 @@ The Python API (README, "Python API"): `run` one scenario with one backend and g
 (pandas tables, summary, save), `bench` a sweep file into a DataFrame (as `scara-qp bench`),
 draw figures with `plots` (each function returns a matplotlib Figure), export QP sequences
 with `write_qps`. Those that need pandas or matplotlib load on first use.
+
+Extending it (docs/plugins.md): subclass `Backend` (its `solve(qp: QP) -> Solution` with a
+`Status`; options declared as `Option`s) and `register` it, or make a `Family` of generated
+scenarios and `register_family` it; a separately installed package does either through the
+entry-point groups `scara_qp.backends` and `scara_qp.families`, and the CLI, sweep files and
+populations then take its names.
 """
 
 from importlib import import_module
 from typing import Any
 
-from .backends import Backend, make_backend
+from .backends import Backend, Option, Solution, Status, make_backend, register
 from .core import BackendError, ConfigError, ScaraQPError, __version__
-from .model import QP, Builder, Scenario, build_qp, load
+from .model import QP, Builder, Family, Scenario, build_qp, load, register_family
 from .simulation import Trace, simulate, summarize
 
 # The names that need pandas or matplotlib, loaded on first use: name -> its module.
@@ -32,13 +38,19 @@ __all__ = [
     "BackendError",
     "Builder",
     "ConfigError",
+    "Family",
+    "Option",
     "ScaraQPError",
     "Scenario",
+    "Solution",
+    "Status",
     "Trace",
     "__version__",
     "build_qp",
     "load",
     "make_backend",
+    "register",
+    "register_family",
     "simulate",
     "summarize",
     *_LAZY,

@@ -113,7 +113,7 @@ def cmd_dump(args: argparse.Namespace) -> int:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from .backends import REGISTRY, installed
+    from .backends import installed, registered
     from .model import families
     from .model.scenario import preset_names
 
@@ -125,7 +125,7 @@ def cmd_list(args: argparse.Namespace) -> int:
         print(f"  {name}")
     print(f"  generated: {families.describe()}")
     print("backends:")
-    for name, cls in REGISTRY.items():
+    for name, cls in registered().items():
         opts = ", ".join(f"{k}={o.default}" for k, o in cls.options.items()) or "no options"
         mark = "" if installed(cls) else "  [not installed]"
         print(f"  {name}: {opts}{mark}")
@@ -136,11 +136,14 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def backends_markdown() -> str:
-    """The README's backend table, generated from the registry (`scara-qp list --markdown`)."""
+    """The README's backend table, generated from the registry's own backends, plugins left
+    out (`scara-qp list --markdown`)."""
     from .backends import REGISTRY
 
     lines = ["| backend | what it is | options (default) |", "|---|---|---|"]
     for name, cls in REGISTRY.items():
+        if not cls.__module__.startswith("scara_qp."):
+            continue
         paragraph = " ".join((cls.__doc__ or "").strip().split("\n\n")[0].split())
         doc = paragraph.split(". ")[0].rstrip(".") + "."
         opts = "<br>".join(f"`{k}` ({o.default}): {o.doc}" for k, o in cls.options.items())

@@ -1,13 +1,16 @@
 """Run identity: what a sweep's tasks are (populations, grids of scenario fields and backend
-options, budgets) and when an earlier row may stand for one (same key, version, commit and
-sources), so a resumed sweep never publishes rows made under other settings or code."""
+options, budgets) and when an earlier row may stand for one (same key, version, sources and
+environment; the commit recorded, not compared), so a resumed sweep never publishes rows made
+under other settings, code or solver versions, and a commit that changes no code keeps them."""
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
 
+import scara_qp.core.provenance as made_by
 import scara_qp.study.harness as harness
 from scara_qp.core.errors import ConfigError
 from scara_qp.model.scenario import load
@@ -82,8 +85,8 @@ def test_an_edited_set_is_run_again(tmp_path: Path) -> None:
     assert df.attrs["reused"] == 0 and (df["steps"] == 100).all()
 
 
-@pytest.mark.parametrize("field", ["version", "commit", "code"])
-def test_a_changed_version_commit_or_code_forces_a_rerun(
+@pytest.mark.parametrize("field", ["version", "code", "environment"])
+def test_a_changed_version_code_or_environment_forces_a_rerun(
     tmp_path: Path, monkeypatch, field: str
 ) -> None:
     path, out = _one(tmp_path), tmp_path / "out"
@@ -94,6 +97,48 @@ def test_a_changed_version_commit_or_code_forces_a_rerun(
     df = run_sweep(read_sweep(path), out, keep_traces=False)
     assert df.attrs["reused"] == 0 and df.attrs["dropped"] == len(first)
     assert (df[field] == "something-else").all()
+
+
+def _git(repo: Path, *args: str) -> str:
+    done = subprocess.run(
+        ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t", *args],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    return done.stdout.strip()
+
+
+def test_a_readme_only_commit_reuses_every_row(tmp_path: Path, monkeypatch) -> None:
+    """The real key function (core.provenance.provenance) on a git repository whose second
+    commit edits only its README: the commit changes, code and environment do not, so every
+    row stands, still stamped with the commit that made it."""
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    _git(repo, "init", "-q")
+    (repo / "README.md").write_text("one\n")
+    _git(repo, "add", "README.md")
+    _git(repo, "commit", "-qm", "one")
+    monkeypatch.setattr(harness, "provenance", lambda: made_by.provenance(repo))
+    path, out = _write(tmp_path, BASE.format(extra_a="", extra_b=', "safety.d0=0.05"')), tmp_path / "o"
+    first = run_sweep(read_sweep(path), out, keep_traces=False)
+    one = _git(repo, "rev-parse", "HEAD")
+    assert len(first) == 2 and (first["commit"] == one).all() and (first["error"] == "").all()
+    (repo / "README.md").write_text("two\n")
+    _git(repo, "commit", "-qam", "README only")
+    assert made_by.provenance(repo)["commit"] != one
+    again = run_sweep(read_sweep(path), out, keep_traces=False)
+    assert again.attrs["reused"] == len(first) and again.attrs["dropped"] == 0
+    assert (again["commit"] == one).all() and again.attrs["reused_from"] == [one]
+
+
+def test_another_solver_version_is_another_environment(tmp_path: Path, monkeypatch) -> None:
+    """Rows made under another daqp version are not reused (environment_digest, for real)."""
+    path, out = _one(tmp_path), tmp_path / "out"
+    first = run_sweep(read_sweep(path), out, keep_traces=False)
+    real = made_by.versions()
+    monkeypatch.setattr(made_by, "versions", lambda: real | {"daqp": "0.0.1"})
+    assert made_by.provenance()["environment"] != first["environment"].iloc[0]
+    df = run_sweep(read_sweep(path), out, keep_traces=False)
+    assert df.attrs["reused"] == 0 and df.attrs["dropped"] == len(first)
 
 
 def test_population_names_cycle_robot_counts_and_count_seeds() -> None:
@@ -181,7 +226,7 @@ def test_provenance_is_taken_once_per_sweep(tmp_path: Path, monkeypatch) -> None
 
     def once():
         calls.append(1)
-        return {"version": "v", "commit": f"c{len(calls)}", "code": "d"}
+        return {"version": "v", "commit": f"c{len(calls)}", "code": "d", "environment": "e"}
 
     monkeypatch.setattr(harness, "provenance", once)
     path = _write(tmp_path, BASE.format(extra_a=', "safety.d0=0.03"', extra_b=', "safety.d0=0.05"'))

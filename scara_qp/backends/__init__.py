@@ -14,6 +14,7 @@ from .registry import (
     parse_spec,
     register,
     register_factory,
+    registered,
 )
 
 __all__ = [
@@ -31,5 +32,6 @@ __all__ = [
     "parse_spec",
     "register",
     "register_factory",
+    "registered",
     "timed_solve",
 ]

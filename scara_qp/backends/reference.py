@@ -2,16 +2,26 @@
 
 Off the timing path, and never the solver under test: the references, in order, are an exact
 active-set solve with DAQP (cold, primal_tol 1e-12, its default dual_tol 1e-12), quadprog
-(exact dual active set; where installed) and Clarabel at tol 1e-10, less the one whose package
-solves for the backend being measured (`avoid`). The first is taken when its KKT residuals
-(scara_qp.kkt.residuals: primal, dual, gap) are under TOL; otherwise the next gives a second
-opinion and the answer with the smaller largest residual is kept. The status is SOLVED when
-that answer meets TOL, otherwise the better solver's own status (INACCURATE if it said solved).
+(exact dual active set; where installed) and Clarabel at tol 1e-10 made exact by an active-set
+polish (below), less the one whose package solves for the backend being measured (`avoid`).
+So every install has an exact reference for every backend: DAQP's, without quadprog, is the
+polished Clarabel. The first is taken when its KKT residuals (kkt.residuals: primal, dual, gap)
+are under TOL; otherwise the next gives a second opinion and the answer with the smaller largest
+residual is kept. The status is SOLVED when that answer meets TOL, otherwise the better solver's
+own status (INACCURATE if it said solved). Each answer says which solver gave it (`by`).
+
+The polish: the rows an interior-point answer holds active (multiplier above slack, bounds
+alike) are taken as equalities and the KKT system of that equality-constrained QP is solved
+by one linear solve; the polished answer replaces Clarabel's where its multipliers are >= 0
+and its largest KKT residual is the smaller (where Clarabel's active set is right, the polished
+answer is the exact minimiser to rounding, about 1e-14 on our QPs).
 """
 
 from __future__ import annotations
 
 import importlib.util
+from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -24,6 +34,14 @@ from .daqp import STATUS as DAQP_STATUS
 from .kkt import residuals
 
 TOL = 1e-8  # largest KKT residual a reference answer may have
+
+
+@dataclass(frozen=True, slots=True)
+class Reference(Solution):
+    """A reference answer and `by`, the solver that gave it ('clarabel+polish': Clarabel's
+    answer polished on its active set)."""
+
+    by: str = ""
 
 
 def _daqp(qp: QP) -> Solution:
@@ -61,6 +79,31 @@ def _clarabel(qp: QP) -> Solution:
     return Solution(x, z[:m], z[m : m + n] - z[m + n :], status, int(res.iterations))
 
 
+def polish(qp: QP, sol: Solution) -> Solution | None:
+    """sol made exact on its active set (see the module docstring), or None where the polished
+    answer has a negative multiplier or is not finite."""
+    n = qp.n
+    G = qp.G_sparse
+    rows = np.flatnonzero(sol.z > qp.h - G @ sol.x)
+    up = np.flatnonzero(sol.z_box > qp.ub - sol.x)
+    lo = np.flatnonzero(-sol.z_box > sol.x - qp.lb)
+    eye = np.eye(n)
+    A = np.vstack([G[rows].toarray(), eye[up], -eye[lo]])
+    k = A.shape[0]
+    K = np.block([[qp.H, A.T], [A, np.zeros((k, k))]])
+    rhs = np.concatenate([-qp.f, qp.h[rows], qp.ub[up], -qp.lb[lo]])
+    xy = np.linalg.lstsq(K, rhs, rcond=None)[0]  # lstsq: dependent active rows stay solvable
+    xy += np.linalg.lstsq(K, rhs - K @ xy, rcond=None)[0]  # one step of iterative refinement
+    x, y = xy[:n], xy[n:]
+    if not np.isfinite(xy).all() or (y < 0).any():
+        return None
+    z, z_box = np.zeros(qp.m), np.zeros(n)
+    z[rows] = y[: rows.size]
+    z_box[up] += y[rows.size : rows.size + up.size]
+    z_box[lo] -= y[rows.size + up.size :]
+    return Solution(x, z, z_box, sol.status, sol.iterations)
+
+
 def _worst(qp: QP, sol: Solution) -> float:
     """The largest KKT residual of sol (inf when it has no usable answer)."""
     if sol.status not in (Status.SOLVED, Status.INACCURATE):
@@ -78,20 +121,33 @@ def _quadprog(qp: QP) -> Solution:
 REFERENCES = {"daqp": _daqp, "quadprog": _quadprog, "clarabel": _clarabel}
 
 
-def reference_solve(qp: QP, avoid: str | None = None) -> Solution:
-    """x* of qp to KKT residuals under TOL, with its duals, by a solver other than the package
-    `avoid` (see the module docstring)."""
+def reference_solve(qp: QP, avoid: str | None = None) -> Reference:
+    """x* of qp to KKT residuals under TOL, with its duals and the solver that gave it, by a
+    solver other than the package `avoid` (see the module docstring)."""
     names = [k for k in REFERENCES if k != avoid and importlib.util.find_spec(k) is not None]
-    best, worst = None, np.inf
+    best, by, worst = None, "", np.inf
     for name in names:
         sol = REFERENCES[name](qp)
         w = _worst(qp, sol)
+        if name == "clarabel" and sol.status in (Status.SOLVED, Status.INACCURATE):
+            polished = polish(qp, sol)
+            if polished is not None and (wp := _worst(qp, polished)) < w:
+                sol, w, name = polished, wp, "clarabel+polish"
         if best is None or w < worst:
-            best, worst = sol, w
+            best, by, worst = sol, name, w
         if worst < TOL:
             break
     if worst < TOL:
         status = Status.SOLVED
     else:
         status = Status.INACCURATE if best.status is Status.SOLVED else best.status
-    return Solution(best.x, best.z, best.z_box, status, best.iterations)
+    return Reference(best.x, best.z, best.z_box, status, best.iterations, by=by)
+
+
+def describe(by: list[str]) -> str:
+    """One text of the solvers that gave a run's references ('quadprog'; 'daqp 2990 steps,
+    clarabel+polish 10 steps' where they differ; '' for none)."""
+    counts = Counter(by).most_common()
+    if len(counts) <= 1:
+        return counts[0][0] if counts else ""
+    return ", ".join(f"{name} {count} steps" for name, count in counts)

@@ -1,16 +1,19 @@
 """The backend registry: spec strings NAME[:key=value,...] to Backend instances.
 
 Every list of backends (CLI, README, sweeps) comes from REGISTRY, filled by the backend modules
-as they are imported (`backends/__init__` imports them all), and FACTORIES (qpsolvers:SOLVER).
+as they are imported (`backends/__init__` imports them all) and by plugins (the entry-point
+group `scara_qp.backends`, loaded on first use: registered()), and FACTORIES (qpsolvers:SOLVER).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import types
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..core.errors import BackendError
+from ..core.plugins import BACKENDS, load_group
 from .base import Backend
 
 REGISTRY: dict[str, type[Backend]] = {}
@@ -30,9 +33,31 @@ FACTORIES: dict[str, Factory] = {}
 
 
 def register(cls: type[Backend]) -> type[Backend]:
-    """Class decorator: add a backend to the registry under cls.name."""
+    """Class decorator: add a Backend subclass to the registry under cls.name (a name already
+    taken is a ValueError: a plugin cannot replace a backend of the suite)."""
+    if not (isinstance(cls, type) and issubclass(cls, Backend)):
+        raise TypeError(f"{cls!r} is not a scara_qp.Backend subclass")
+    if not isinstance(getattr(cls, "name", None), str) or not cls.name:
+        raise TypeError(f"{cls.__name__} sets no name (a class attribute, its spec name)")
+    if REGISTRY.get(cls.name, cls) is not cls:
+        raise ValueError(f"backend name {cls.name!r} is taken by {REGISTRY[cls.name].__module__}")
     REGISTRY[cls.name] = cls
     return cls
+
+
+def _add_plugin(name: str, obj: object) -> None:
+    """An entry point of `scara_qp.backends`: a Backend subclass, a Factory, or a module that
+    registered its backends when imported."""
+    if isinstance(obj, Factory):
+        register_factory(obj)
+    elif not isinstance(obj, types.ModuleType):
+        register(obj)  # type: ignore[arg-type]
+
+
+def registered() -> dict[str, type[Backend]]:
+    """Every registered backend, the plugins' included (REGISTRY after loading them)."""
+    load_group(BACKENDS, _add_plugin)
+    return REGISTRY
 
 
 def register_factory(factory: Factory) -> Factory:
@@ -48,15 +73,16 @@ def installed(cls: type[Backend]) -> bool:
 
 def available() -> list[str]:
     """Registered backends whose solver package is installed, in registry order."""
-    return [name for name, cls in REGISTRY.items() if installed(cls)]
+    return [name for name, cls in registered().items() if installed(cls)]
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, str]]:
     """'name:k=v,k=v' -> (name, {k: v}). 'qpsolvers:SOLVER[:opts]' keeps SOLVER in the name."""
+    registered()  # a plugin's factory prefix is known before the spec is split
     head, _, rest = spec.strip().partition(":")
     if head in FACTORIES and rest:
         solver, _, rest = rest.partition(":")
-        head = f"qpsolvers:{solver}"
+        head = f"{head}:{solver}"
     opts: dict[str, str] = {}
     for item in filter(None, (p.strip() for p in rest.split(","))):
         key, sep, value = item.partition("=")

@@ -307,5 +307,6 @@ register_family(
         re.compile(r"random-(\d+)(?::seed=(\d+))?"),
         lambda m, src: random_scenario(int(m.group(1)), int(m.group(2) or 0), src),
         f"random-N[:seed=S] (N = {RANDOM_N[0]}..{RANDOM_N[1]}, S >= 0; seed 0 if omitted)",
+        robots=RANDOM_N,
     )
 )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import math
 import os
@@ -118,6 +119,12 @@ class Scenario:
     def to_toml(self) -> str:
         """The scenario as TOML text that loads back to the same scenario."""
         return to_toml(self.raw)
+
+    @property
+    def digest(self) -> str:
+        """12 hex digits of the SHA-256 of to_toml() (every field, defaults filled): the
+        scenario's identity in run keys and exported files."""
+        return hashlib.sha256(self.to_toml().encode()).hexdigest()[:12]
 
 
 def _trajectory(raw: Any, src: str, prefix: str) -> dict[str, Any]:

@@ -8,7 +8,6 @@ import json
 import os
 import tempfile
 import tomllib
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -16,39 +15,16 @@ import numpy as np
 import pandas as pd
 
 from ..core.errors import ConfigError
+from ..core.provenance import provenance, versions
 from ..model.scenario import validate
 from .metrics import per_robot_tracking, summarize
 from .simulate import FALLBACKS, Trace
 
-PACKAGES = (
-    "scara-qp",
-    "numpy",
-    "scipy",
-    "qpsolvers",
-    "osqp",
-    "clarabel",
-    "proxsuite",
-    "daqp",
-    "piqp",
-    "quadprog",
-    "numba",
-)
 TRACE_COLUMNS = "step,t,robot,q1,q2,dq1,dq2,x,y,x_ref,y_ref"
 STEP_COLUMNS = (
     "step,t,build_us,solve_us,step_us,status,iterations,min_point_distance,"
     "min_link_clearance,max_constraint_violation,active_constraints,max_multiplier,fallback"
 )
-
-
-def versions() -> dict[str, str | None]:
-    """Installed version of each package the numbers depend on (None where not installed)."""
-    out: dict[str, str | None] = {}
-    for name in PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
 
 
 _UMASK = os.umask(0)
@@ -202,6 +178,7 @@ def qp_arrays(trace: Trace, reference: bool = False) -> dict[str, np.ndarray]:
         "row_id": rows(lambda qp: qp.row_id, (), np.int64),
         "scenario": np.array(trace.scenario.to_toml()),
         "convention": np.array(CONVENTION),
+        "metadata": np.array(json.dumps(qp_metadata(trace), sort_keys=True)),
     }
     if reference:
         from ..backends.reference import reference_solve
@@ -210,13 +187,21 @@ def qp_arrays(trace: Trace, reference: bool = False) -> dict[str, np.ndarray]:
         out["x_ref"] = np.stack([s.x for s in sols])
         out["z_ref"] = np.concatenate([s.z for s in sols]) if counts.sum() else np.empty(0)
         out["z_box_ref"] = np.stack([s.z_box for s in sols])
+        out["reference_by"] = np.array([s.by for s in sols])
     return out
+
+
+def qp_metadata(trace: Trace) -> dict[str, str]:
+    """What made a QP file: the backend spec, the scenario's digest (Scenario.digest) and
+    core.provenance (scara-qp version, git commit, code and environment digests)."""
+    return {"backend": trace.backend, "scenario_digest": trace.scenario.digest, **provenance()}
 
 
 def write_qps(trace: Trace, path: Path, fmt: str = "npz", reference: bool = False) -> None:
     """Write the QP sequence (qp_arrays) to path as fmt, one of QP_FORMATS: npz (np.load with
-    allow_pickle=False), parquet (qpbenchmark's ParquetTestSet layout, one row per QP) or mat
-    (scipy.io.savemat, 1-D arrays as columns)."""
+    allow_pickle=False), parquet (qpbenchmark's ParquetTestSet layout, one row per QP, with
+    the metadata in the file's key-value metadata under "scara_qp") or mat (scipy.io.savemat,
+    1-D arrays as columns)."""
     data = qp_arrays(trace, reference)
     buf = io.BytesIO()
     if fmt == "npz":
@@ -226,7 +211,13 @@ def write_qps(trace: Trace, path: Path, fmt: str = "npz", reference: bool = Fals
 
         savemat(buf, {k: v if v.ndim else str(v) for k, v in data.items()}, oned_as="column")
     elif fmt == "parquet":
-        parquet_frame(data, trace.scenario).to_parquet(buf, engine=require_pyarrow(), index=False)
+        require_pyarrow()
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(parquet_frame(data, trace.scenario), preserve_index=False)
+        meta = (table.schema.metadata or {}) | {b"scara_qp": str(data["metadata"]).encode()}
+        pq.write_table(table.replace_schema_metadata(meta), buf)
     else:
         raise ConfigError("--format", fmt, f"unknown format; one of {', '.join(QP_FORMATS)}")
     atomic_write(path, buf.getvalue())
@@ -245,11 +236,22 @@ def require_pyarrow() -> str:
 
 def parquet_frame(data: dict[str, np.ndarray], sc) -> pd.DataFrame:
     """One row per step in qpbenchmark's ParquetTestSet layout: P, q, G, h, lb, ub as flat float
-    arrays (P and G row-major), A and b None (no equalities), name 'scenario_model_kkkkk'."""
+    arrays (P and G row-major), A and b None (no equalities; G and h None on a step without
+    rows), name 'scenario_model_kkkkk'; where data has the reference, also x_ref, z_ref (None
+    without rows), z_box_ref and reference_by."""
     off = data["row_offsets"]
     T = data["t"].shape[0]
     G = [data["G"][off[k] : off[k + 1]] for k in range(T)]
     h = [data["h"][off[k] : off[k + 1]] for k in range(T)]
+    ref = {}
+    if "x_ref" in data:
+        z = [data["z_ref"][off[k] : off[k + 1]] for k in range(T)]
+        ref = {
+            "x_ref": list(data["x_ref"]),
+            "z_ref": [v if v.size else None for v in z],
+            "z_box_ref": list(data["z_box_ref"]),
+            "reference_by": list(data["reference_by"]),
+        }
     return pd.DataFrame(
         {
             "P": list(data["H"].reshape(T, -1)),
@@ -261,6 +263,7 @@ def parquet_frame(data: dict[str, np.ndarray], sc) -> pd.DataFrame:
             "lb": list(data["lb"]),
             "ub": list(data["ub"]),
             "name": [f"{sc.name}_{sc.model}_{k:05d}" for k in range(T)],
+            **ref,
         }
     )
 

@@ -31,7 +31,8 @@ class Trace:
     solver_time (S,) [s] the solver's own (nan if none); status (S,) Status values; fallback (S,)
     index into FALLBACKS; iterations, rows, active (S,); min_point_distance, min_link_clearance,
     max_violation, max_multiplier (S,) [m, m, -, -]; primal, dual, gap (S,) KKT residuals of
-    the backend's own answer; opt_error (S,) ||x - x*||_inf against the reference (nan if off).
+    the backend's own answer; opt_error (S,) ||x - x*||_inf against the reference (nan if off);
+    reference_by: the solver that gave each step's reference (backends.reference; () if off).
     """
 
     scenario: Scenario
@@ -59,6 +60,7 @@ class Trace:
     gap: np.ndarray
     opt_error: np.ndarray
     qps: list[QP] = field(default_factory=list, repr=False)
+    reference_by: tuple[str, ...] = field(default=(), repr=False)
 
     @property
     def n_steps(self) -> int:
@@ -101,6 +103,7 @@ def simulate(
     q_log, dq_log = np.zeros((S, N, 2)), np.zeros((S, n))
     ee_log, ref_log = np.zeros((S, N, 2)), np.zeros((S, N, 2))
     qps: list[QP] = []
+    reference_by: list[str] = []
     q_log[0] = sc.q0
     backend.start(dt)
     duals, avoid = backend.reports_duals, backend.solver_package
@@ -138,11 +141,12 @@ def simulate(
                 rec[key][k] = (np.inf if math.isnan(value) else value) if duals else np.nan
         else:
             rec["primal"][k] = rec["dual"][k] = rec["gap"][k] = np.nan
-        rec["opt_error"][k] = (
-            float(np.abs(sol.x - reference_solve(qp, avoid).x).max())
-            if reference and res
-            else np.nan
-        )
+        if reference and res:
+            star = reference_solve(qp, avoid)
+            rec["opt_error"][k] = float(np.abs(sol.x - star.x).max())
+            reference_by.append(star.by)
+        else:
+            rec["opt_error"][k] = np.nan
         if keep_qps:
             qps.append(qp)
         if progress is not None and (k + 1) % 100 == 0:
@@ -157,6 +161,7 @@ def simulate(
         ee=ee_log,
         ref=ref_log,
         qps=qps,
+        reference_by=tuple(reference_by),
         **rec,
     )
 

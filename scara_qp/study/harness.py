@@ -2,12 +2,13 @@
 
 summary.csv has one row per Task (its key: scenario, variant, model, backend spec, profile,
 repeat, duration, quick, reference, scenario digest) with every metric and what made it
-(package version, commit, source digest, taken once per sweep). It is rewritten atomically
+(package version, commit, source digest, environment digest, taken once per sweep) and the
+solver that gave its reference solves. It is rewritten atomically
 after each finished row (once a write takes over THROTTLE_FROM: after the first row that comes
 WRITE_SHARE's interval after the last write), so an interrupted sweep resumes where it
 stopped; a row is reused only when its key
-is one of the sweep's, version, commit and sources are today's and it did not fail (failed
-rows run again); every other row is dropped (and counted). A file that does not parse as this
+is one of the sweep's, version, sources and environment are today's (the commit is recorded,
+not compared) and it did not fail (failed rows run again); every other row is dropped (and counted). A file that does not parse as this
 table, or whose row digests (integrity.sign_rows) do not match, is reported, never appended to.
 """
 
@@ -26,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from ..backends import PROFILES, make_backend
+from ..backends.reference import describe
 from ..core.errors import ScaraQPError
 from ..model.scenario import load
 from ..simulation.metrics import summarize
@@ -36,10 +38,11 @@ from .integrity import ResultsError, mark, sign_rows, verify_rows
 from .sweep import KEY_FIELDS, Sweep, Task, digest, run_file, run_key
 
 KEY_COLUMNS = ["group", *KEY_FIELDS]
-PROVENANCE = ["version", "commit", "code"]
+PROVENANCE = ["version", "commit", "code", "environment"]  # what made a row (provenance())
+REUSED_ON = ["version", "code", "environment"]  # a row stands where these are today's: not commit
 TEXT_COLUMNS = ["group", "scenario", "variant", "model", "backend", "profile", "digest", "error"]
-TEXT_COLUMNS += PROVENANCE + ["population"]
-EMPTY_OK = ["variant", "population", "error"]  # text columns where '' is a value
+TEXT_COLUMNS += PROVENANCE + ["population", "reference_solver"]
+EMPTY_OK = ["variant", "population", "error", "reference_solver"]  # where '' is a value
 WRITE_SHARE = 0.05  # summary.csv is rewritten after a row unless that would pass this share
 THROTTLE_FROM = 0.02  # [s] ... of the wall time, once one write takes longer than this
 SHIFT_US = 10.0  # shift of the shifted geometric mean of solve times [us] (as qpbenchmark)
@@ -101,6 +104,7 @@ def execute(
         "success_rate": float(ok.mean()),
         "solve_us_sgm": shifted_geomean(trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US),
         "eps_applied": "eps" in backend.options,
+        "reference_solver": describe(trace.reference_by),
     }
     if keep_dir is not None and not task.population:  # population runs: their rows suffice
         save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))
@@ -190,12 +194,13 @@ def run_sweep(
 
 def reusable(done: pd.DataFrame, sweep: Sweep, now: dict[str, str] | None = None) -> pd.Series:
     """(rows,) bool: rows of an earlier sweep that may stand in this one: their key is one of
-    the sweep's tasks, package version, commit and sources are those of `now` (default: the
-    code running now), and the run did not fail (a failed run is run again)."""
+    the sweep's tasks, package version, sources and environment (REUSED_ON) are those of `now`
+    (default: the code running now; the commit is not compared, so a commit that changes no
+    code keeps every row), and the run did not fail (a failed run is run again)."""
     keys = {t.key for t in sweep.tasks}
     now = now or provenance()
     same = done["error"].astype(str) == ""
-    for c in PROVENANCE:  # a table without them (an older version's) is reused nowhere
+    for c in REUSED_ON:  # a table without them (an older version's) is reused nowhere
         same &= done[c].astype(str) == now[c] if c in done else False
     known = [run_key(r) in keys for _, r in done.iterrows()]
     return same & pd.Series(known, index=done.index, dtype=bool)

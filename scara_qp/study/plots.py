@@ -77,9 +77,9 @@ def _departures(name: str, options: dict[str, str]) -> np.ndarray:
     hue for rnn): numbers in decades from the default (from 1 where it is None or 0), booleans
     and other values one step (a hashed direction for strings). All zero at the defaults. An eps
     left to the solver's default counts from EPS_REFERENCE."""
-    from ..backends import REGISTRY
+    from ..backends import REGISTRY, registered
 
-    known = REGISTRY[name].options if name in REGISTRY else {}
+    known = REGISTRY[name].options if name in registered() else {}
     out = np.zeros(3)
     for key, text in options.items():
         index = list(known).index(key) if key in known else int(_unit(key) * 3)

@@ -9,7 +9,6 @@ on or off, the repeat.
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import tomllib
 from collections.abc import Mapping
@@ -21,7 +20,7 @@ from typing import Any
 from ..backends import PROFILES, available, make_backend
 from ..core.errors import ConfigError, ScaraQPError
 from ..model import schema as s
-from ..model.generate import RANDOM_N
+from ..model import families
 from ..model.scenario import MODELS, Scenario, load, parse_override, read_text
 
 KEY_FIELDS = (
@@ -61,8 +60,8 @@ def run_file(folder: Path, key: str, suffix: str) -> Path:
 
 
 def digest(scenario: Scenario) -> str:
-    """12 hex digits of the SHA-256 of the scenario's TOML (every field, defaults filled)."""
-    return hashlib.sha256(scenario.to_toml().encode()).hexdigest()[:12]
+    """The scenario's digest (Scenario.digest), as run keys hold it."""
+    return scenario.digest
 
 
 @dataclass(frozen=True)
@@ -150,17 +149,25 @@ def _axes(v: Any, src: str, field: str) -> dict[str, list[Any]]:
     return dict(v)
 
 
-def _robots_range(v: Any, src: str, field: str) -> list[int]:
-    lo, hi = RANDOM_N
-    ok = isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) for x in v)
-    if not ok or not lo <= v[0] <= v[1] <= hi:
-        raise ConfigError(src, field, f"must be [min, max] robots with {lo} <= min <= max <= {hi}")
+def _family(v: Any, src: str, field: str) -> str:
+    """The name of a registered family that draws populations (Family.robots set), plugins'
+    included."""
+    drawable = [name for name, f in families.registered().items() if f.robots is not None]
+    if v not in drawable:
+        raise ConfigError(src, field, f"must be one of {', '.join(drawable)}, got {v!r}")
+    return v
+
+
+def _robots_pair(v: Any, src: str, field: str) -> list[int]:
+    ok = isinstance(v, list) and len(v) == 2 and all(type(x) is int for x in v)
+    if not ok or v[0] > v[1]:
+        raise ConfigError(src, field, f"must be [min, max] robots with min <= max, got {v!r}")
     return v
 
 
 POPULATION = {
-    "family": (s.choice("random"), "random"),
-    "robots": (_robots_range, s.REQUIRED),
+    "family": (_family, "random"),
+    "robots": (_robots_pair, s.REQUIRED),
     "count": (_positive_int, s.REQUIRED),
     "first_seed": (_integer(0), 0),
 }
@@ -189,11 +196,12 @@ GROUP = {
 
 
 def population(spec: Mapping[str, Any]) -> list[str]:
-    """The scenario names of a population table: scenario k is random-N:seed=S with
+    """The scenario names of a population table: scenario k is FAMILY-N:seed=S with
     S = first_seed + k and N cycling through the robot-count range (N = lo + k mod (hi-lo+1))."""
+    family = families.registered()[spec.get("family", "random")]
     lo, hi = spec["robots"]
     first = spec["first_seed"]
-    return [f"random-{lo + k % (hi - lo + 1)}:seed={first + k}" for k in range(spec["count"])]
+    return [family.member(lo + k % (hi - lo + 1), first + k) for k in range(spec["count"])]
 
 
 @dataclass(frozen=True)
@@ -284,9 +292,15 @@ def _scenarios(group: dict[str, Any], src: str, where: str) -> tuple[list[str], 
     what = ", ".join(names)
     if group.get("population") is not None:
         pop = s.table(group.get("population"), POPULATION, src, f"{where}.population")
-        lo, hi = pop["robots"]
+        (lo, hi), (low, high) = pop["robots"], families.registered()[pop["family"]].robots
+        if not low <= lo <= hi <= high:
+            raise ConfigError(
+                src,
+                f"{where}.population.robots",
+                f"must be [min, max] robots with {low} <= min <= max <= {high} ({pop['family']})",
+            )
         seeds = f"{pop['first_seed']}..{pop['first_seed'] + pop['count'] - 1}"
-        label = f"{pop['count']} random-N (N = {lo}..{hi}, seeds {seeds})"
+        label = f"{pop['count']} {pop['family']}-N (N = {lo}..{hi}, seeds {seeds})"
         drawn = population(pop)
         names += drawn
         member += [label] * len(drawn)

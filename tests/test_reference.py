@@ -58,3 +58,72 @@ def test_daqps_optimality_error_comes_from_another_solver(monkeypatch) -> None:
     )
     assert set(used) == {"daqp"} and np.isfinite(trace.opt_error).all()
     assert trace.opt_error.max() < 1e-8  # DAQP against quadprog: two exact solvers agree
+
+
+CORE_ONLY = """
+import importlib.util, json
+from importlib import metadata
+assert importlib.util.find_spec("quadprog") is None
+try:
+    metadata.version("quadprog")
+    raise SystemExit("quadprog's metadata is visible")
+except metadata.PackageNotFoundError:
+    pass
+from scara_qp.backends import make_backend
+from scara_qp.model.scenario import load
+from scara_qp.simulation.simulate import simulate
+out = {}
+for name, model in (("paper-encounter", "points"), ("grid-4", "capsules")):
+    sc = load(name, ["duration=3"], model)
+    trace = simulate(sc, make_backend("daqp"), reference=True)
+    out[name] = [float(trace.opt_error.max()), sorted(set(trace.reference_by))]
+print(json.dumps(out))
+"""
+
+
+def test_a_core_only_install_still_gives_daqp_an_exact_reference(tmp_path) -> None:
+    """Without quadprog, DAQP's reference is Clarabel polished on its active set: DAQP's
+    optimality error stays under 1e-12 through both encounters (3 s of paper-encounter, points;
+    3 s of grid-4, capsules). The core-only environment is this venv's site-packages less
+    quadprog (its package and its metadata), as links in a folder that a `python -S` (no site,
+    no .pth files) puts on sys.path: what `pip install .` without extras has, without
+    installing anything."""
+    import json
+    import subprocess
+    import sys
+    import sysconfig
+    from pathlib import Path
+
+    site = Path(sysconfig.get_paths()["purelib"])
+    farm = tmp_path / "site"
+    farm.mkdir()
+    for entry in site.iterdir():
+        if not entry.name.lower().startswith("quadprog") and entry.suffix != ".pth":
+            (farm / entry.name).symlink_to(entry)
+    root = Path(__file__).resolve().parents[1]
+    prelude = f"import sys; sys.path[:0] = [{str(root)!r}, {str(farm)!r}]\n"
+    done = subprocess.run(
+        [sys.executable, "-S", "-c", prelude + CORE_ONLY],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    for name, (worst, by) in result.items():
+        assert worst < 1e-12, (name, worst, by)
+        assert "clarabel+polish" in by and "quadprog" not in by, (name, by)
+
+
+def test_the_polish_makes_clarabels_answer_exact(model: str) -> None:
+    """reference.polish on Clarabel's answers agrees with quadprog's (another exact method)
+    to 1e-12, where Clarabel alone is off by more; each answer names its solver."""
+    pytest.importorskip("quadprog")
+    from scara_qp.backends.quadprog import Quadprog
+
+    raw, polished = [], []
+    for qp in contact_qps(model, count=12, seed=11):
+        exact = Quadprog().solve(qp).x
+        sol = reference._clarabel(qp)
+        raw.append(np.abs(sol.x - exact).max())
+        polished.append(np.abs(reference.polish(qp, sol).x - exact).max())
+        assert reference.reference_solve(qp, avoid="daqp").by == "quadprog"
+    assert max(polished) < 1e-12 < max(raw)

@@ -11,10 +11,13 @@ residual is kept. The status is SOLVED when that answer meets TOL, otherwise the
 own status (INACCURATE if it said solved). Each answer says which solver gave it (`by`).
 
 The polish: the rows an interior-point answer holds active (multiplier above slack, bounds
-alike) are taken as equalities and the KKT system of that equality-constrained QP is solved
-by one linear solve; the polished answer replaces Clarabel's where its multipliers are >= 0
-and its largest KKT residual is the smaller (where Clarabel's active set is right, the polished
-answer is the exact minimiser to rounding, about 1e-14 on our QPs).
+alike) are taken as equalities and the KKT system of that equality-constrained QP is solved by
+one linear solve; where a multiplier comes out negative the row leaves the set, where a row
+left out is violated it joins (a primal active-set step, at most POLISH_STEPS), until both
+hold: then the answer is the exact minimiser to rounding (measured: DAQP's answers agree with
+it to 2e-14 on 3 s of paper-encounter and of grid-4 capsules, where Clarabel's own x was off by
+up to 1.3e-4 with KKT residuals of 7e-11). It replaces Clarabel's answer where its largest KKT
+residual is the smaller.
 """
 
 from __future__ import annotations
@@ -80,28 +83,44 @@ def _clarabel(qp: QP) -> Solution:
 
 
 def polish(qp: QP, sol: Solution) -> Solution | None:
-    """sol made exact on its active set (see the module docstring), or None where the polished
-    answer has a negative multiplier or is not finite."""
-    n = qp.n
-    G = qp.G_sparse
-    rows = np.flatnonzero(sol.z > qp.h - G @ sol.x)
-    up = np.flatnonzero(sol.z_box > qp.ub - sol.x)
-    lo = np.flatnonzero(-sol.z_box > sol.x - qp.lb)
+    """sol made exact on its active set (see the module docstring), or None where no active set
+    within POLISH_STEPS changes gives nonnegative multipliers and a feasible x."""
+    n, m = qp.n, qp.m
     eye = np.eye(n)
-    A = np.vstack([G[rows].toarray(), eye[up], -eye[lo]])
-    k = A.shape[0]
+    A = np.vstack([qp.G, eye, -eye])  # every inequality, A v <= b: rows, upper, lower bounds
+    b = np.concatenate([qp.h, qp.ub, -qp.lb])
+    y0 = np.concatenate([sol.z, np.maximum(sol.z_box, 0.0), np.maximum(-sol.z_box, 0.0)])
+    work = y0 > b - A @ sol.x  # active: the multiplier is above the slack
+    for _ in range(POLISH_STEPS):
+        rows = np.flatnonzero(work)
+        x, y = _equality_qp(qp, A[rows], b[rows])
+        if not (np.isfinite(x).all() and np.isfinite(y).all()):
+            return None
+        violation = A @ x - b
+        violation[rows] = -np.inf
+        if y.size and y.min() < 0:  # a primal active-set step: drop the most negative one
+            work[rows[np.argmin(y)]] = False
+        elif violation.max() > 0:  # ... or add the most violated one
+            work[np.argmax(violation)] = True
+        else:
+            full = np.zeros(m + 2 * n)
+            full[rows] = y
+            return Solution(x, full[:m], full[m : m + n] - full[m + n :], sol.status, sol.iterations)
+    return None
+
+
+POLISH_STEPS = 20  # active-set changes a polish may make (1 on a non-degenerate answer)
+
+
+def _equality_qp(qp: QP, A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x and the multipliers y of min 1/2 x'Hx + f'x s.t. A x = b: one KKT solve by least
+    squares (dependent rows stay solvable) and one step of iterative refinement."""
+    n, k = qp.n, A.shape[0]
     K = np.block([[qp.H, A.T], [A, np.zeros((k, k))]])
-    rhs = np.concatenate([-qp.f, qp.h[rows], qp.ub[up], -qp.lb[lo]])
-    xy = np.linalg.lstsq(K, rhs, rcond=None)[0]  # lstsq: dependent active rows stay solvable
-    xy += np.linalg.lstsq(K, rhs - K @ xy, rcond=None)[0]  # one step of iterative refinement
-    x, y = xy[:n], xy[n:]
-    if not np.isfinite(xy).all() or (y < 0).any():
-        return None
-    z, z_box = np.zeros(qp.m), np.zeros(n)
-    z[rows] = y[: rows.size]
-    z_box[up] += y[rows.size : rows.size + up.size]
-    z_box[lo] -= y[rows.size + up.size :]
-    return Solution(x, z, z_box, sol.status, sol.iterations)
+    rhs = np.concatenate([-qp.f, b])
+    xy = np.linalg.lstsq(K, rhs, rcond=None)[0]
+    xy += np.linalg.lstsq(K, rhs - K @ xy, rcond=None)[0]
+    return xy[:n], xy[n:]
 
 
 def _worst(qp: QP, sol: Solution) -> float:

@@ -1,1 +1,1 @@
-"""An example scara-qp plugin: the backend `cold-daqp` and the scenario family `duet-N:seed=S`."""
+"""An example scara-qp plugin: the backend `cold-daqp` and the scenario family `jitter-N:seed=S`."""

@@ -1,0 +1,145 @@
+"""Extension points: the example plugin (examples/plugin), installed by pip into a folder of its
+own, adds a backend and a scenario family that `scara-qp bench`, sweep files and populations
+take by name; a broken plugin is skipped with a warning; the public names exist."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import warnings
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import scara_qp
+import scara_qp.core.plugins as plugins
+from scara_qp.backends import registry
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SWEEP = """
+name = "plugin"
+repeats = 1
+quick_steps = 60
+
+[[group]]
+label = "named"
+scenarios = ["jitter-3:seed=1"]
+backends = ["cold-daqp", "cold-daqp:eps=1e-9", "daqp"]
+set = ["duration=3"]
+
+[[group]]
+label = "drawn"
+population = { family = "jitter", robots = [2, 3], count = 2, first_seed = 4 }
+backends = ["cold-daqp"]
+set = ["duration=3"]
+reference = false
+"""
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The example plugin installed by pip (no network, no build isolation) into a folder that
+    the commands below put on PYTHONPATH: importlib.metadata finds its entry points there."""
+    tmp = tmp_path_factory.mktemp("plugin")
+    source = shutil.copytree(ROOT / "examples" / "plugin", tmp / "source")
+    target = tmp / "site"
+    done = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index",
+         "--no-build-isolation", "--target", str(target), str(source)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (target / "scara_qp_example").is_dir()
+    return target
+
+
+def _cli(site: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
+    return subprocess.run(
+        [sys.executable, "-m", "scara_qp.cli", *args],
+        capture_output=True, text=True, env=env, cwd=cwd, timeout=600,
+    )  # fmt: skip
+
+
+def test_the_plugins_backend_and_family_run_through_bench_by_name(
+    site: Path, tmp_path: Path
+) -> None:
+    (tmp_path / "plugin.toml").write_text(SWEEP)
+    done = _cli(site, "bench", "plugin.toml", "--out", "out", "--quick", "--format", "png",
+                cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    df = pd.read_csv(tmp_path / "out" / "summary.csv", keep_default_na=False)
+    assert set(df["backend"]) == {"cold-daqp", "cold-daqp:eps=1e-09", "daqp"}
+    drawn = df[df["group"] == "drawn"]
+    assert list(drawn["scenario"]) == ["jitter-2:seed=4", "jitter-3:seed=5"]
+    assert set(drawn["population"]) == {"2 jitter-N (N = 2..3, seeds 4..5)"}
+    assert (df["error"] == "").all() and (df["success_rate"] == 1.0).all()
+    # cold DAQP is exact: against its reference (quadprog, or polished Clarabel) to 1e-9
+    named = df[df["group"] == "named"]
+    assert (named["opt_error_max"].astype(float) < 1e-9).all()
+    assert "daqp" not in set(named[named["backend"] != "daqp"]["reference_solver"])
+    listed = _cli(site, "list", cwd=tmp_path)
+    assert re.search(r"^  cold-daqp: eps=1e-12$", listed.stdout, re.M), listed.stdout
+    assert "jitter-N[:seed=S]" in listed.stdout
+
+
+def test_a_plugin_scenario_runs_by_name(site: Path, tmp_path: Path) -> None:
+    done = _cli(site, "run", "jitter-4:seed=2", "--backend", "cold-daqp", "--set",
+                "duration=0.2", cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.startswith("jitter-4:seed=2 [capsules] cold-daqp: 200 steps")
+    bad = _cli(site, "run", "jitter-40", cwd=tmp_path)
+    assert bad.returncode == 2 and "N must be in 2..16, got 40" in bad.stderr
+
+
+class _Point:
+    """An entry point that fails to load (a plugin whose module is gone)."""
+
+    name, value, group, dist = "broken", "missing_module:Thing", plugins.BACKENDS, None
+
+    def load(self):
+        raise ModuleNotFoundError("No module named 'missing_module'")
+
+
+def test_a_broken_plugin_is_skipped_with_a_warning(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(plugins, "_loaded", set())
+    monkeypatch.setattr(metadata, "entry_points", lambda group: [_Point()])
+    with pytest.warns(RuntimeWarning, match="plugin 'broken' = 'missing_module:Thing'"):
+        registry.registered()
+    assert "broken" not in registry.REGISTRY and "daqp" in registry.REGISTRY
+
+
+def test_a_plugin_cannot_take_a_backends_name() -> None:
+    class Mine(scara_qp.Backend):
+        name = "daqp"
+
+    with pytest.raises(ValueError, match="backend name 'daqp' is taken"):
+        scara_qp.register(Mine)
+    with pytest.raises(TypeError, match="not a scara_qp.Backend subclass"):
+        scara_qp.register(object)  # type: ignore[arg-type]
+
+
+def test_a_backend_written_from_the_public_names_runs(monkeypatch) -> None:
+    """docs/plugins.md's minimal backend: only names from `scara_qp` itself."""
+
+    class Clipped(scara_qp.Backend):
+        """The unconstrained minimiser clipped to the box (ignores the barrier rows)."""
+
+        name = "test-clipped"
+
+        def solve(self, qp: scara_qp.QP) -> scara_qp.Solution:
+            x = np.clip(np.linalg.solve(qp.H, -qp.f), qp.lb, qp.ub)
+            return scara_qp.Solution(x, np.zeros(qp.m), np.zeros(qp.n), scara_qp.Status.SOLVED)
+
+    monkeypatch.setitem(registry.REGISTRY, "test-clipped", Clipped)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = scara_qp.run("paper-free", backend="test-clipped", overrides=["duration=0.05"])
+    assert result.record.backend == "test-clipped" and result.summary["fallbacks"] == 0

@@ -118,7 +118,8 @@ def test_a_readme_only_commit_reuses_every_row(tmp_path: Path, monkeypatch) -> N
     _git(repo, "add", "README.md")
     _git(repo, "commit", "-qm", "one")
     monkeypatch.setattr(harness, "provenance", lambda: made_by.provenance(repo))
-    path, out = _write(tmp_path, BASE.format(extra_a="", extra_b=', "safety.d0=0.05"')), tmp_path / "o"
+    path = _write(tmp_path, BASE.format(extra_a="", extra_b=', "safety.d0=0.05"'))
+    out = tmp_path / "out"
     first = run_sweep(read_sweep(path), out, keep_traces=False)
     one = _git(repo, "rev-parse", "HEAD")
     assert len(first) == 2 and (first["commit"] == one).all() and (first["error"] == "").all()

@@ -105,7 +105,9 @@ def polish(qp: QP, sol: Solution) -> Solution | None:
         else:
             full = np.zeros(m + 2 * n)
             full[rows] = y
-            return Solution(x, full[:m], full[m : m + n] - full[m + n :], sol.status, sol.iterations)
+            return Solution(
+                x, full[:m], full[m : m + n] - full[m + n :], sol.status, sol.iterations
+            )
     return None
 
 

@@ -6,9 +6,9 @@ repeat, duration, quick, reference, scenario digest) with every metric and what 
 solver that gave its reference solves. It is rewritten atomically
 after each finished row (once a write takes over THROTTLE_FROM: after the first row that comes
 WRITE_SHARE's interval after the last write), so an interrupted sweep resumes where it
-stopped; a row is reused only when its key
-is one of the sweep's, version, sources and environment are today's (the commit is recorded,
-not compared) and it did not fail (failed rows run again); every other row is dropped (and counted). A file that does not parse as this
+stopped; a row is reused only when its key is one of the sweep's, version, sources and
+environment are today's (the commit is recorded, not compared) and it did not fail (failed
+rows run again); every other row is dropped (and counted). A file that does not parse as this
 table, or whose row digests (integrity.sign_rows) do not match, is reported, never appended to.
 """
 

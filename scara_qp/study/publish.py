@@ -185,9 +185,7 @@ def references(df: pd.DataFrame) -> str:
     groups = ran.groupby("by", sort=True)["backend"].agg(lambda b: sorted(set(b)))
     common = max(groups.index, key=lambda k: (len(groups[k]), k))
     parts = [
-        f"{', '.join(f'`{b}`' for b in groups[k])} against {k}"
-        for k in groups.index
-        if k != common
+        f"{', '.join(f'`{b}`' for b in groups[k])} against {k}" for k in groups.index if k != common
     ]
     others = "every other backend" if parts else "every backend"
     return (

@@ -19,8 +19,8 @@ from typing import Any
 
 from ..backends import PROFILES, available, make_backend
 from ..core.errors import ConfigError, ScaraQPError
-from ..model import schema as s
 from ..model import families
+from ..model import schema as s
 from ..model.scenario import MODELS, Scenario, load, parse_override, read_text
 
 KEY_FIELDS = (

@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import builtins
+import datetime
 import re
+import shutil
+import subprocess
+import sys
+import tarfile
 import tomllib
 from pathlib import Path
 
@@ -29,13 +34,55 @@ def test_version_flag(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_license_and_citation() -> None:
+    """An SPDX license string, classifiers, URLs, py.typed; CITATION.cff names the software
+    with its version and release date (what GitHub's BibTeX export takes the year from) and the
+    paper among its references."""
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    assert project["license"] == {"text": "MIT"}
+    assert project["license"] == "MIT" and "License ::" not in " ".join(project["classifiers"])
+    assert "Typing :: Typed" in project["classifiers"] and project["urls"]
+    assert (ROOT / "scara_qp" / "py.typed").is_file()
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
-    citation = (ROOT / "CITATION.cff").read_text()
-    assert "cff-version: 1.2.0" in citation and "license: MIT" in citation
-    assert "10.1016/j.neucom.2021.05.049" in citation
+    yaml = pytest.importorskip("yaml")
+    citation = yaml.safe_load((ROOT / "CITATION.cff").read_text())
+    assert citation["cff-version"] == "1.2.0" and citation["license"] == "MIT"
+    assert citation["version"] == scara_qp.__version__ and citation["title"].startswith("scara-qp")
+    assert isinstance(citation["date-released"], datetime.date)
+    (paper,) = citation["references"]
+    assert paper["doi"] == "10.1016/j.neucom.2021.05.049" and paper["year"] == 2021
     assert "10.1016/j.neucom.2021.05.049" in (ROOT / "README.md").read_text()
+
+
+SDIST = ["bench/speed.py", "docs/design.md", "docs/plugins.md", "examples/api.py",
+         "examples/plugin/pyproject.toml", "CITATION.cff", "Makefile", "LICENSE", "README.md",
+         "scara_qp/py.typed", "scara_qp/model/presets/paper-encounter.toml",
+         "scara_qp/study/sweeps/default.toml", "tests/conftest.py"]  # fmt: skip
+
+
+def test_the_sdist_holds_what_make_bench_needs(tmp_path: Path) -> None:
+    """`python -m build --sdist` (no isolation, no network) on a copy of the tracked files:
+    bench/, docs/, examples/, CITATION.cff and the Makefile are in it; results/ and caches not."""
+    pytest.importorskip("build")
+    files = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard"],
+        capture_output=True, text=True, check=True,
+    ).stdout.split()  # fmt: skip
+    src = tmp_path / "src"
+    for name in files:
+        if (ROOT / name).is_file():
+            (src / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, src / name)
+    done = subprocess.run(
+        [sys.executable, "-m", "build", "--sdist", "--no-isolation", "--outdir", str(tmp_path)],
+        cwd=src, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "License classifiers are deprecated" not in done.stderr
+    assert "license` as a TOML table is deprecated" not in done.stderr
+    (sdist,) = tmp_path.glob("scara_qp-*.tar.gz")
+    with tarfile.open(sdist) as tar:
+        names = {name.partition("/")[2] for name in tar.getnames()}
+    assert set(SDIST) <= names, sorted(set(SDIST) - names)
+    assert not any(n.startswith("results/") or "__pycache__" in n for n in names)
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)

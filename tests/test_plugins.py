@@ -13,7 +13,6 @@ import warnings
 from importlib import metadata
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -126,20 +125,15 @@ def test_a_plugin_cannot_take_a_backends_name() -> None:
         scara_qp.register(object)  # type: ignore[arg-type]
 
 
-def test_a_backend_written_from_the_public_names_runs(monkeypatch) -> None:
-    """docs/plugins.md's minimal backend: only names from `scara_qp` itself."""
-
-    class Clipped(scara_qp.Backend):
-        """The unconstrained minimiser clipped to the box (ignores the barrier rows)."""
-
-        name = "test-clipped"
-
-        def solve(self, qp: scara_qp.QP) -> scara_qp.Solution:
-            x = np.clip(np.linalg.solve(qp.H, -qp.f), qp.lb, qp.ub)
-            return scara_qp.Solution(x, np.zeros(qp.m), np.zeros(qp.n), scara_qp.Status.SOLVED)
-
-    monkeypatch.setitem(registry.REGISTRY, "test-clipped", Clipped)
+def test_the_docs_backend_runs_from_the_public_names(monkeypatch) -> None:
+    """docs/plugins.md's backend, as written there (only names from `scara_qp` itself)."""
+    text = (ROOT / "docs" / "plugins.md").read_text()
+    scope: dict = {}
+    exec(text.split("```python\n")[1].split("```")[0], scope)  # noqa: S102 - the docs' example
+    monkeypatch.setitem(registry.REGISTRY, "clipped", scope["Clipped"])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        result = scara_qp.run("paper-free", backend="test-clipped", overrides=["duration=0.05"])
-    assert result.record.backend == "test-clipped" and result.summary["fallbacks"] == 0
+        result = scara_qp.run(
+            "paper-free", backend="clipped:scale=0.5", overrides=["duration=0.05"]
+        )
+    assert result.record.backend == "clipped:scale=0.5" and result.summary["fallbacks"] == 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import re
 import sys
@@ -22,6 +23,8 @@ BENCH_FILES = (
 BENCH_FOLDERS = ("figures", "runs")
 EXIT_USER_ERROR = 2
 EXIT_FAILED_RUNS = 3  # bench finished, but some runs failed (their rows say why)
+EXIT_PIPE = 141  # stdout was closed early (`| head`): as a process that SIGPIPE ended
+log = logging.getLogger("scara_qp")
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -57,8 +60,8 @@ def _load(args: argparse.Namespace):
 
 
 def _progress(total: int, label: str):
-    """A tqdm bar on stderr when it is a terminal, else None."""
-    if not sys.stderr.isatty():
+    """A tqdm bar on stderr when it is a terminal (and not -q), else None."""
+    if not sys.stderr.isatty() or not log.isEnabledFor(logging.INFO):
         return None, lambda: None
     from tqdm import tqdm
 
@@ -185,6 +188,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
         bar, close = _sweep_progress(len(sweep.tasks), sweep.name)
         df = run_sweep(sweep, out, workers=workers, scheduler=args.scheduler, progress=bar)
         close()
+        log.debug(
+            f"{df.attrs.get('reused', 0)} rows reused (from commits "
+            f"{', '.join(df.attrs.get('reused_from', [])) or 'none'}), "
+            f"{df.attrs.get('dropped', 0)} earlier rows dropped"
+        )
         env = environment(
             sweep=sweep.name,
             sweep_file=sweep.source,
@@ -196,10 +204,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     failed = int((df["error"].fillna("") != "").sum())
     print(f"{len(df)} runs of sweep {sweep.name} -> {out} ({failed} failed runs)")
     if failed:
-        print(
-            f"scara-qp: {failed} of {len(df)} runs failed (their error column in "
-            f"{out / 'summary.csv'} says why; a new bench into {out} runs them again)",
-            file=sys.stderr,
+        log.warning(
+            f"{failed} of {len(df)} runs failed (their error column in "
+            f"{out / 'summary.csv'} says why; a new bench into {out} runs them again)"
         )
         return EXIT_FAILED_RUNS
     return 0
@@ -218,24 +225,23 @@ def bounded_workers(requested: int, tasks: int) -> int:
     cpus = os.cpu_count() or 1
     workers = max(1, min(requested, tasks, cpus))
     if workers < requested:
-        print(
-            f"scara-qp: note: --workers {requested} lowered to {workers} "
-            f"({tasks} accuracy runs, {cpus} CPUs)",
-            file=sys.stderr,
+        log.warning(
+            f"note: --workers {requested} lowered to {workers} ({tasks} accuracy runs, {cpus} CPUs)"
         )
     return workers
 
 
 def _sweep_progress(total: int, label: str):
-    """A progress bar over sweep rows (tqdm on a terminal, one line per row otherwise)."""
+    """A progress bar over sweep rows (tqdm on a terminal, one INFO line per row otherwise;
+    none with -q)."""
+    if not log.isEnabledFor(logging.INFO):
+        return None, lambda: None
     if sys.stderr.isatty():
         from tqdm import tqdm
 
         bar = tqdm(total=total, desc=label, unit="run")
         return lambda done, _total: bar.update(done - bar.n), bar.close
-    return (lambda done, total: print(f"[{done}/{total}]", file=sys.stderr, flush=True)), (
-        lambda: None
-    )
+    return (lambda done, total: log.info(f"[{done}/{total}]")), (lambda: None)
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
@@ -263,6 +269,13 @@ def cmd_animate(args: argparse.Namespace) -> int:
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="scara-qp", description=__doc__)
     top.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    loud = top.add_mutually_exclusive_group()
+    loud.add_argument(
+        "-v", "--verbose", action="store_true", help="also print details (rows reused, plugins)"
+    )
+    loud.add_argument(
+        "-q", "--quiet", action="store_true", help="print only warnings and errors on stderr"
+    )
     sub = top.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="simulate one scenario with one backend")
     _scenario_args(p)
@@ -331,10 +344,31 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+def _logging(verbose: bool, quiet: bool) -> None:
+    """The `scara_qp` logger to stderr, prefixed `scara-qp: `: notes and progress at INFO
+    (shown by default), details at DEBUG (-v), warnings only with -q. Only the CLI does this:
+    importing scara_qp configures no logging."""
+    for handler in [h for h in log.handlers if getattr(h, "scara_qp_cli", False)]:
+        log.removeHandler(handler)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.scara_qp_cli = True  # type: ignore[attr-defined]
+    handler.setFormatter(logging.Formatter("scara-qp: %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO)
+    log.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    _logging(args.verbose, args.quiet)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return status
+    except BrokenPipeError:  # `scara-qp list | head -1`: the reader has all it wanted
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush goes nowhere
+        return EXIT_PIPE
     except ScaraQPError as e:
         message = str(e).replace("\r", "\\r").replace("\n", "\\n")  # one line, always
         print(f"scara-qp: error: {message}", file=sys.stderr)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import re
 import subprocess
 import sys
@@ -340,3 +341,71 @@ def test_animate_writes_gif(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
         assert im.format == "GIF"
         assert im.n_frames > 1
         assert im.size[0] > 100 and im.size[1] > 100
+
+
+@pytest.mark.parametrize("spec", ["daqp", "rnn-converged:eps=1e-09,max_iter=100000,rho=10.0," * 2])
+def test_the_gif_title_fits_its_frame(spec: str) -> None:
+    """animate's title (scenario, model, backend spec) lies inside the 6 x 4 in frame."""
+    from matplotlib.figure import Figure
+
+    from scara_qp.study.animate import DPI, fit_title
+
+    fig = Figure(figsize=(6.0, 4.0), dpi=DPI, layout="constrained")
+    ax = fig.subplots()
+    fit_title(fig, ax, f"random-32:seed=123456 [capsules]\n{spec}")
+    fig.draw_without_rendering()
+    box = ax.title.get_window_extent()
+    assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1
+    assert ax.title.get_fontsize() >= 5.0
+
+
+def test_a_closed_stdout_exits_quietly() -> None:
+    """`scara-qp list | head -1`: the reader is gone before anything is written (the pipe's
+    read end closed first), so every write fails: no traceback, exit status 141."""
+    read, write = os.pipe()
+    os.close(read)
+    done = subprocess.run(
+        [sys.executable, "-m", "scara_qp.cli", "list"],
+        stdout=write, stderr=subprocess.PIPE, text=True, timeout=120,
+    )  # fmt: skip
+    os.close(write)
+    assert done.stderr == "" and done.returncode == 141
+
+
+def test_importing_configures_no_logging() -> None:
+    code = (
+        "import logging; before = (list(logging.root.handlers), logging.root.level)\n"
+        "import scara_qp, scara_qp.api, scara_qp.study.harness, scara_qp.study.plots\n"
+        "scara_qp.make_backend('daqp')\n"
+        "assert (list(logging.root.handlers), logging.root.level) == before\n"
+        "assert logging.getLogger('scara_qp').handlers == []\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
+QUIET_SWEEP = """
+name = "loud"
+repeats = 1
+[[group]]
+label = "g"
+scenarios = ["paper-free"]
+backends = ["daqp"]
+set = ["duration=0.02"]
+reference = false
+"""
+
+
+def test_quiet_and_verbose(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """Default: progress lines; -q: none (warnings only); -v: also the reuse details."""
+    sweep = tmp_path / "loud.toml"
+    sweep.write_text(QUIET_SWEEP)
+    out = str(tmp_path / "out")
+    rc, _, err = run_cli(capsys, "bench", str(sweep), "--out", out, "--quick", "--format", "png")
+    assert rc == 0 and "scara-qp: [1/1]" in err and "rows reused" not in err
+    rc, _, err = run_cli(capsys, "-q", "bench", str(sweep), "--out", out, "--quick", "--format",
+                         "png")  # fmt: skip
+    assert rc == 0 and err == ""
+    rc, _, err = run_cli(capsys, "-v", "bench", str(sweep), "--out", out, "--quick", "--format",
+                         "png")  # fmt: skip
+    assert rc == 0 and "scara-qp: 1 rows reused (from commits " in err

@@ -8,6 +8,7 @@ RuntimeWarning naming it; the suite runs on without it.
 
 from __future__ import annotations
 
+import logging
 import warnings
 from collections.abc import Callable
 from importlib import metadata
@@ -18,6 +19,7 @@ FAMILIES = "scara_qp.families"  # entry point: a scara_qp.Family
 GROUPS = (BACKENDS, FAMILIES)
 
 _loaded: set[str] = set()
+log = logging.getLogger(__name__)
 
 
 def load_group(group: str, add: Callable[[str, Any], None]) -> None:
@@ -29,6 +31,8 @@ def load_group(group: str, add: Callable[[str, Any], None]) -> None:
     for ep in metadata.entry_points(group=group):
         try:
             add(ep.name, ep.load())
+            dist = f"{ep.dist.name} {ep.dist.version}" if ep.dist is not None else "?"
+            log.debug(f"plugin {ep.name} = {ep.value} ({group}) from {dist}")
         except Exception as e:  # noqa: BLE001 - a broken plugin must not stop the suite
             warnings.warn(
                 f"scara-qp: plugin {ep.name!r} = {ep.value!r} ({group}) not loaded: "

@@ -104,6 +104,20 @@ def _freeze(fig: Figure, ax: Axes, moving: list[Artist]) -> None:
     fig.figimage(background, origin="upper", zorder=-1)
 
 
+def fit_title(fig: Figure, ax: Axes, text: str, smallest: float = 5.0) -> None:
+    """ax's title, its font shrunk (to `smallest` pt at least) until it lies inside the figure
+    (a long backend spec would run off a 6 in frame)."""
+    title = ax.set_title(text, fontsize="medium")
+    for _ in range(8):
+        fig.draw_without_rendering()
+        box, canvas = title.get_window_extent(), fig.bbox
+        inside = box.x0 >= canvas.x0 and box.x1 <= canvas.x1 and box.y1 <= canvas.y1
+        if inside or title.get_fontsize() <= smallest:
+            return
+        scale = min(canvas.width / box.width, 1.0) * 0.95
+        title.set_fontsize(max(smallest, title.get_fontsize() * scale))
+
+
 def _discs(ax: Axes, sc: Scenario, q: np.ndarray) -> EllipseCollection:
     """Discs of diameter d0 (plus 2 r for capsules) around every critical point at q (N, 2)
     [rad]: two discs of different robots overlap exactly when the points are closer than the
@@ -157,7 +171,7 @@ def animate_run(run_dir: Path, out: Path, fps: int = 20, max_frames: int = 200) 
     ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="x-small", loc="upper right")
-    ax.set_title(f"{sc.name}, model {sc.model}, backend {backend}")
+    fit_title(fig, ax, f"{sc.name} [{sc.model}]\n{backend}")
     clock = ax.text(0.02, 0.96, "", transform=ax.transAxes, va="top")
     _freeze(fig, ax, [*robots.artists, *trails, clock, discs])
 

@@ -26,7 +26,7 @@ for backend in ("daqp", "rnn:k0=1e3"):
         f"{backend}: tracking RMS {m['tracking_rms'] * 1e3:.3g} mm, min point distance "
         f"{m['min_point_distance'] * 1e3:.3g} mm, median solve {m['solve_us_median']:.3g} us"
     )
-    result.save(out / backend.replace(":", "_"))
+    result.save(out / result.record.backend.replace(":", "_"))  # the canonical spec names it
 
 daqp = runs["daqp"]
 worst = daqp.trace.assign(

@@ -38,6 +38,14 @@ class Result:
     steps: pd.DataFrame
     summary: dict[str, Any]
 
+    def __repr__(self) -> str:
+        sc, m = self.record.scenario, self.summary
+        return (
+            f"Result({sc.name} [{sc.model}], {self.record.backend}: {self.record.n_steps} steps, "
+            f"tracking_rms {m['tracking_rms']:.3g} m, min_link_clearance "
+            f"{m['min_link_clearance']:.3g} m, fallbacks {m['fallbacks']})"
+        )
+
     def save(self, out: str | Path) -> Path:
         """Write trace.csv, steps.csv and summary.json into the folder out; returns it."""
         out = Path(out)

@@ -60,6 +60,25 @@ def test_run_returns_tables_and_saves(tmp_path: Path) -> None:
     assert pd.read_csv(saved / "trace.csv").equals(result.trace)
 
 
+def test_a_result_prints_short() -> None:
+    result = scara_qp.run("paper-encounter", backend="rnn:k0=1e3", overrides=["duration=0.5"])
+    text = repr(result)
+    assert len(text) < 300 and text.startswith("Result(paper-encounter [points], rnn:k0=1000.0")
+    assert "500 steps" in text and str(result) == text
+
+
+def test_one_spelling_of_a_spec_names_one_run() -> None:
+    """rnn:k0=1e3 and rnn:k0=1000.0 are one backend: one spec, one run key, one file name."""
+    from scara_qp.study.sweep import run_file
+
+    specs = {scara_qp.make_backend(s).spec for s in ("rnn:k0=1e3", "rnn:k0=1000.0", "rnn:k0=1e+3")}
+    assert specs == {"rnn:k0=1000.0"}
+    names = {scara_qp.run("paper-free", backend=s, overrides=["duration=0.01"]).record.backend
+             for s in ("rnn:k0=1e3", "rnn:k0=1000.0")}  # fmt: skip
+    assert names == specs
+    assert run_file(Path("runs"), "x|rnn:k0=1000.0", ".npz").name == "x_rnn_k0=1000.0.npz"
+
+
 def test_run_takes_a_scenario_and_a_backend_object() -> None:
     sc = scara_qp.load("paper-encounter")
     backend = scara_qp.make_backend("quadprog")
@@ -94,4 +113,4 @@ def test_example_script_runs(tmp_path: Path) -> None:
     for name in ("daqp_panels.png", "daqp_panels.pdf", "compare.pdf", "qps.npz"):
         assert (tmp_path / name).stat().st_size > 0, name
     assert (tmp_path / "compare.pdf").read_bytes()[:5] == b"%PDF-"
-    assert (tmp_path / "rnn_k0=1e3" / "trace.csv").is_file()
+    assert (tmp_path / "rnn_k0=1000.0" / "trace.csv").is_file()  # one spelling: the canonical

@@ -194,3 +194,40 @@ def test_bench_figure_format_is_checked_first(tmp_path: Path, capsys: pytest.Cap
     assert main(["bench", "--out", str(out), "--format", "png,jpg"]) == 2
     assert "--format: png,jpg: comma-separated, of png, pdf, svg" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_every_format_holds_the_reference_and_the_metadata(tmp_path: Path) -> None:
+    """npz, mat and parquet with --reference: the same x_ref, z_ref, z_box_ref and solver names,
+    and the metadata (backend spec, version, commit, code, environment, scenario digest): npz
+    and mat as a JSON text, parquet in the file's key-value metadata. Parquet's A and b are
+    null (not empty arrays)."""
+    import json
+
+    pq = pytest.importorskip("pyarrow.parquet")
+    from scipy.io import loadmat
+
+    import scara_qp
+    from scara_qp.core.provenance import provenance
+
+    npz = load_npz(dump(tmp_path, "npz", "--reference", "--backend", "osqp"))
+    mat = loadmat(dump(tmp_path, "mat", "--reference", "--backend", "osqp"))
+    path = dump(tmp_path, "parquet", "--reference", "--backend", "osqp")
+    table = pq.read_table(path)
+    meta = json.loads(str(npz["metadata"]))
+    sc = scenario.load(SCENARIO, ["duration=0.05"])
+    assert meta == {"backend": "osqp", "scenario_digest": sc.digest, **provenance()}
+    assert meta["version"] == scara_qp.__version__
+    assert json.loads(str(mat["metadata"][0])) == meta
+    assert json.loads(table.schema.metadata[b"scara_qp"]) == meta
+    off = npz["row_offsets"]
+    frame = table.to_pandas()
+    assert table.column("A").null_count == table.column("b").null_count == S
+    assert list(frame["reference_by"]) == list(npz["reference_by"]) == ["daqp"] * S
+    np.testing.assert_array_equal(np.stack(frame["x_ref"]), npz["x_ref"])
+    np.testing.assert_array_equal(np.stack(frame["z_box_ref"]), npz["z_box_ref"])
+    for k in range(S):
+        z = frame["z_ref"][k]
+        want = npz["z_ref"][off[k] : off[k + 1]]
+        np.testing.assert_array_equal(np.empty(0) if z is None else z, want)
+    np.testing.assert_array_equal(mat["x_ref"], npz["x_ref"])
+    np.testing.assert_array_equal(mat["z_ref"].ravel(), npz["z_ref"])

@@ -127,3 +127,40 @@ def test_the_polish_makes_clarabels_answer_exact(model: str) -> None:
         polished.append(np.abs(reference.polish(qp, sol).x - exact).max())
         assert reference.reference_solve(qp, avoid="daqp").by == "quadprog"
     assert max(polished) < 1e-12 < max(raw)
+
+
+REFERENCE_SWEEP = """
+name = "refs"
+repeats = 1
+[[group]]
+label = "g"
+scenarios = ["paper-encounter"]
+backends = ["daqp", "osqp"]
+set = ["duration=0.05"]
+"""
+
+
+@pytest.mark.parametrize("quadprog", [True, False])
+def test_results_readme_says_which_reference_ran(tmp_path, monkeypatch, quadprog: bool) -> None:
+    """summary.csv's reference_solver and results/README.md's sentence come from what ran:
+    DAQP against quadprog, or (quadprog gone) against the polished Clarabel."""
+    import pandas as pd
+
+    from scara_qp.cli import main
+
+    if quadprog:
+        pytest.importorskip("quadprog")
+    else:
+        monkeypatch.delitem(reference.REFERENCES, "quadprog")
+    (tmp_path / "refs.toml").write_text(REFERENCE_SWEEP)
+    out = tmp_path / "out"
+    assert main(["-q", "bench", str(tmp_path / "refs.toml"), "--out", str(out), "--format", "png",
+                 "--quick"]) == 0  # fmt: skip
+    df = pd.read_csv(out / "summary.csv", keep_default_na=False)
+    by = "quadprog" if quadprog else "clarabel+polish"
+    assert dict(zip(df["backend"], df["reference_solver"], strict=True)) == {
+        "daqp": by,
+        "osqp": "daqp",
+    }
+    readme = " ".join((out / "README.md").read_text().split())
+    assert f"`daqp` against {by}; every other backend against daqp." in readme

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from ..backends.reference import REFERENCES
 from ..simulation.metrics import WARMUP_STEPS
 from ..simulation.outputs import atomic_write, load_trace
 from ..simulation.simulate import Trace
@@ -25,7 +27,7 @@ How to read these tables:
 - Accuracy columns come from repeat 0 of each combination, which also solves every step's QP with
   the high-accuracy reference for the optimality error (DAQP, else quadprog, else Clarabel
   polished on its active set, checked by KKT residuals; never the solver under test; groups with
-  `reference = false`, the populations here, skip it). {references} Timing columns are medians
+  `reference = false` skip it). {references} Timing columns are medians
   over the timing repeats ({timing_repeats} per combination unless a group says otherwise),
   which run one at a time in one process; accuracy runs {accuracy_mode}.
 - Times are wall times of one step's `solve` call (perf_counter_ns), after {warmup} warm-up steps;
@@ -183,7 +185,13 @@ def references(df: pd.DataFrame) -> str:
     if ran.empty:
         return "No run of this sweep solved the reference."
     groups = ran.groupby("by", sort=True)["backend"].agg(lambda b: sorted(set(b)))
-    common = max(groups.index, key=lambda k: (len(groups[k]), k))
+    order = list(REFERENCES)  # a tie goes to the reference the code tries first
+
+    def rank(k: str) -> tuple[int, int]:
+        base = re.split(r"[+ ]", k)[0]
+        return len(groups[k]), -(order.index(base) if base in order else len(order))
+
+    common = max(groups.index, key=rank)
     parts = [
         f"{', '.join(f'`{b}`' for b in groups[k])} against {k}" for k in groups.index if k != common
     ]

@@ -241,7 +241,7 @@ def _sweep_progress(total: int, label: str):
 
         bar = tqdm(total=total, desc=label, unit="run")
         return lambda done, _total: bar.update(done - bar.n), bar.close
-    return (lambda done, total: log.info(f"[{done}/{total}]")), (lambda: None)
+    return (lambda done, total: log.info(f"[{done}/{total}]", extra={"bare": True})), (lambda: None)
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
@@ -344,15 +344,23 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+class _Formatter(logging.Formatter):
+    """`scara-qp: message`; progress lines ([done/total]) bare."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        return text if getattr(record, "bare", False) else f"scara-qp: {text}"
+
+
 def _logging(verbose: bool, quiet: bool) -> None:
-    """The `scara_qp` logger to stderr, prefixed `scara-qp: `: notes and progress at INFO
-    (shown by default), details at DEBUG (-v), warnings only with -q. Only the CLI does this:
-    importing scara_qp configures no logging."""
+    """The `scara_qp` logger to stderr: notes and progress at INFO (shown by default), details
+    at DEBUG (-v), warnings only with -q. Only the CLI does this: importing scara_qp
+    configures no logging."""
     for handler in [h for h in log.handlers if getattr(h, "scara_qp_cli", False)]:
         log.removeHandler(handler)
     handler = logging.StreamHandler(sys.stderr)
     handler.scara_qp_cli = True  # type: ignore[attr-defined]
-    handler.setFormatter(logging.Formatter("scara-qp: %(message)s"))
+    handler.setFormatter(_Formatter())
     log.addHandler(handler)
     log.setLevel(logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO)
     log.propagate = False

@@ -402,7 +402,7 @@ def test_quiet_and_verbose(capsys: pytest.CaptureFixture[str], tmp_path: Path) -
     sweep.write_text(QUIET_SWEEP)
     out = str(tmp_path / "out")
     rc, _, err = run_cli(capsys, "bench", str(sweep), "--out", out, "--quick", "--format", "png")
-    assert rc == 0 and "scara-qp: [1/1]" in err and "rows reused" not in err
+    assert rc == 0 and "[1/1]\n" in err and "rows reused" not in err
     rc, _, err = run_cli(capsys, "-q", "bench", str(sweep), "--out", out, "--quick", "--format",
                          "png")  # fmt: skip
     assert rc == 0 and err == ""

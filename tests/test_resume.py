@@ -416,7 +416,12 @@ def test_repeats_of_one_run_agree_except_timing_and_accuracy(tmp_path: Path) -> 
     path = tmp_path / "sweep.toml"
     path.write_text(DETERMINISM_SWEEP.replace('["all"]', '["daqp", "osqp", "rnn"]'))
     df = run_sweep(read_sweep(str(path), quick=True), tmp_path / "a", keep_traces=False)
-    skip = set(timing_columns(df.columns)) | {"repeat", "timing_valid", "reference"}
+    skip = set(timing_columns(df.columns)) | {
+        "repeat",
+        "timing_valid",
+        "reference",
+        "reference_solver",
+    }
     skip |= {c for c in df.columns if c.startswith("opt_error")}
     cols = [c for c in df.columns if c not in skip]
     r0 = df[df["repeat"] == 0][cols].reset_index(drop=True)

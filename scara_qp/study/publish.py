@@ -180,7 +180,7 @@ def write_report(
 def references(df: pd.DataFrame) -> str:
     """The sentence on which solver gave the reference, from summary.csv's reference_solver
     column (what ran, not what the code prefers)."""
-    by = df.get("reference_solver", pd.Series(dtype=str)).fillna("").astype(str)
+    by = df.get("reference_solver", pd.Series("", index=df.index)).fillna("").astype(str)
     ran = df[by != ""].assign(by=by[by != ""])
     if ran.empty:
         return "No run of this sweep solved the reference."

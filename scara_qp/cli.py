@@ -1,8 +1,9 @@
-"""The `scara-qp` command line: run, dump-qps, list, bench, generate, animate."""
+"""The `scara-qp` command line: run, dump-qps, list, bench, report, generate, animate."""
 
 from __future__ import annotations
 
 import argparse
+import errno
 import logging
 import os
 import re
@@ -17,14 +18,15 @@ from .study.integrity import MARKER, check_owned, locked
 
 RUN_FILES = ("trace.csv", "steps.csv", "summary.json")  # what run --out writes
 BENCH_FILES = (
-    "summary.csv", "summary.md", "summary.tex", "environment.json", "README.md",
+    "summary.csv", "summary.md", "summary.tex", "environment.json", "report.json", "README.md",
     "population.csv", "population_runs.csv", MARKER,
 )  # fmt: skip
-BENCH_FOLDERS = ("figures", "runs")
+BENCH_FOLDERS = ("figures", "runs", "tables")
 EXIT_USER_ERROR = 2
 EXIT_FAILED_RUNS = 3  # bench finished, but some runs failed (their rows say why)
 EXIT_PIPE = 141  # stdout was closed early (`| head`): as a process that SIGPIPE ended
 log = logging.getLogger("scara_qp")
+MAX_FPS = 50  # GIF frame delays are in 1/100 s, and viewers slow those under 2/100 s down
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -101,10 +103,14 @@ def cmd_dump(args: argparse.Namespace) -> int:
     from .simulation.outputs import QP_FORMATS, require_pyarrow, write_qps
     from .simulation.simulate import simulate
 
-    suffix = Path(args.out).suffix.lstrip(".")
+    suffix = Path(args.out).suffix.lstrip(".").lower()
     fmt = args.format or (suffix if suffix in QP_FORMATS else "npz")
     if fmt not in QP_FORMATS:
         raise ConfigError("--format", fmt, f"one of {', '.join(QP_FORMATS)}")
+    if suffix in QP_FORMATS and suffix != fmt:  # q.parquet holding MAT bytes misleads readers
+        raise ConfigError(
+            "--format", fmt, f"--out {args.out} names a .{suffix} file; write a .{fmt} one"
+        )
     if fmt == "parquet":
         require_pyarrow()  # before the simulation
     out = out_file(args.out)
@@ -162,7 +168,6 @@ def backends_markdown() -> str:
 def cmd_bench(args: argparse.Namespace) -> int:
     from .study.environment import environment
     from .study.harness import run_sweep
-    from .study.plots import FORMATS as FIGURE_FORMATS
     from .study.publish import write_report
     from .study.sweep import read_sweep
 
@@ -171,11 +176,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .study.distributed import require_dask
 
         require_dask()
-    formats = tuple(args.format.split(","))
-    if not set(formats) <= set(FIGURE_FORMATS):
-        raise ConfigError(
-            "--format", args.format, f"comma-separated, of {', '.join(FIGURE_FORMATS)}"
-        )
+    formats = _formats(args.format)
     if args.workers < 1:
         raise ConfigError("--workers", str(args.workers), "must be a positive integer")
     if args.scheduler is not None:
@@ -212,11 +213,46 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _formats(text: str) -> tuple[str, ...]:
+    """--format: comma-separated figure formats."""
+    from .study.plots import FORMATS as FIGURE_FORMATS
+
+    formats = tuple(text.split(","))
+    if not set(formats) <= set(FIGURE_FORMATS):
+        raise ConfigError("--format", text, f"comma-separated, of {', '.join(FIGURE_FORMATS)}")
+    return formats
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .study.publish import rerender
+
+    out = Path(args.results)
+    formats = _formats(args.format)
+    columns = [c for c in args.columns.split(",") if c] if args.columns else None
+    if not (out / MARKER).is_file():
+        raise ConfigError(args.results, "", "not a results folder written by scara-qp bench")
+    with locked(out):
+        rerender(out, formats, columns)
+    print(f"tables, population statistics and figures of {out} written again")
+    return 0
+
+
+SCHEDULER_PROTOCOLS = ("tcp", "tls", "ws", "wss")  # Dask's comms that work installed as is
+
+
 def _address(text: str) -> None:
-    """A scheduler address looks like [PROTOCOL://]HOST[:PORT] (Dask's form)."""
-    if not re.fullmatch(r"([a-z][a-z0-9+.-]*://)?[^\s/]+", text):
+    """A scheduler address looks like [PROTOCOL://]HOST[:PORT] (Dask's form), PROTOCOL one of
+    SCHEDULER_PROTOCOLS (ucx:// is registered but needs UCX-Py: a TypeError deep in Dask)."""
+    match = re.fullmatch(r"(?:([a-z][a-z0-9+.-]*)://)?[^\s/]+", text)
+    if not match:
         raise ConfigError(
             "--scheduler", repr(text), "must be a Dask address [PROTOCOL://]HOST[:PORT]"
+        )
+    if match.group(1) not in (None, *SCHEDULER_PROTOCOLS):
+        raise ConfigError(
+            "--scheduler",
+            repr(text),
+            f"protocol {match.group(1)}:// is not supported; use {', '.join(SCHEDULER_PROTOCOLS)}",
         )
 
 
@@ -258,8 +294,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
 def cmd_animate(args: argparse.Namespace) -> int:
     from .study.animate import animate_run
 
-    if args.fps < 1:
-        raise ConfigError("--fps", str(args.fps), "must be a positive integer")
+    if not 1 <= args.fps <= MAX_FPS:
+        raise ConfigError("--fps", str(args.fps), f"must be an integer from 1 to {MAX_FPS}")
     out = out_file(args.out, (".gif",))
     path = animate_run(Path(args.run_dir), out, fps=args.fps)
     print(f"{args.run_dir} -> {path}")
@@ -275,6 +311,13 @@ def parser() -> argparse.ArgumentParser:
     )
     loud.add_argument(
         "-q", "--quiet", action="store_true", help="print only warnings and errors on stderr"
+    )
+    top.add_argument(
+        "--python-loop",
+        action="store_true",
+        help="run every closed loop in Python, also for the backends the compiled loop runs "
+        "(daqp, rnn, rnn-converged): the same results, the Python loop's timings "
+        "(sets SCARA_QP_LOOP=python, which the sweep's worker processes inherit)",
     )
     sub = top.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="simulate one scenario with one backend")
@@ -326,6 +369,21 @@ def parser() -> argparse.ArgumentParser:
         help="figure formats, comma-separated, of png, pdf, svg (default png,pdf)",
     )
     p.set_defaults(func=cmd_bench)
+    p = sub.add_parser(
+        "report", help="write a results folder's tables and figures again, simulating nothing"
+    )
+    p.add_argument("results", help="a results folder written by scara-qp bench")
+    p.add_argument(
+        "--format",
+        default="png,pdf",
+        help="figure formats, comma-separated, of png, pdf, svg (default png,pdf)",
+    )
+    p.add_argument(
+        "--columns",
+        help="the columns of the LaTeX tables, comma-separated keys (e.g. tracking_rms,"
+        "solve_us_median; default: each table's paper set); summary.md keeps every column",
+    )
+    p.set_defaults(func=cmd_report)
     p = sub.add_parser("generate", help="write a generated scenario as a scenario TOML file")
     p.add_argument("family", help="line-N, grid-N or random-N[:seed=S] (or any scenario name)")
     p.add_argument("--out", required=True, help="the .toml file to write")
@@ -334,7 +392,9 @@ def parser() -> argparse.ArgumentParser:
     p = sub.add_parser("animate", help="draw a run's robots moving, as a GIF")
     p.add_argument("run_dir", help="a folder written by scara-qp run --out")
     p.add_argument("--out", required=True, help="the .gif file to write")
-    p.add_argument("--fps", type=int, default=20, help="frames per second (default 20)")
+    p.add_argument(
+        "--fps", type=int, default=20, help=f"frames per second, 1 to {MAX_FPS} (default 20)"
+    )
     p.set_defaults(func=cmd_animate)
     p = sub.add_parser("list", help="show presets and backends")
     p.add_argument(
@@ -369,6 +429,11 @@ def _logging(verbose: bool, quiet: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     _logging(args.verbose, args.quiet)
+    os.environ["MPLBACKEND"] = "agg"  # figures go to files; a user's bogus value raised on import
+    if args.python_loop:
+        from .simulation.loop_kernel import LOOP_ENV
+
+        os.environ[LOOP_ENV] = "python"
     try:
         status = args.func(args)
         sys.stdout.flush()  # a closed pipe shows here, not at exit
@@ -380,6 +445,17 @@ def main(argv: list[str] | None = None) -> int:
     except ScaraQPError as e:
         message = str(e).replace("\r", "\\r").replace("\n", "\\n")  # one line, always
         print(f"scara-qp: error: {message}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except OSError as e:
+        if e.errno != errno.ENAMETOOLONG:
+            raise
+        name = str(e.filename)
+        shown = name if len(name) <= 80 else f"{name[:40]}...{name[-20:]}"
+        print(
+            f"scara-qp: error: {shown}: a name in this path is longer than the file system "
+            "allows (usually 255 bytes)",
+            file=sys.stderr,
+        )
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print("scara-qp: interrupted", file=sys.stderr)

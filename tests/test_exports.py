@@ -122,7 +122,9 @@ def test_mat_loads_with_scipy_and_resolves(tmp_path: Path) -> None:
 
 def test_parquet_is_a_qpbenchmark_test_set(tmp_path: Path) -> None:
     """qpbenchmark's own ParquetTestSet reads the file; every problem, solved through qpsolvers,
-    gives the command the run applied."""
+    gives the command the run applied. Without culling every step has 24 rows of 6 variables
+    (G not square): each problem's G and h are exactly the npz dump's, row-major (a
+    transposed G has the same size and, on rows that never bind, the same answers)."""
     pytest.importorskip("pyarrow")
     ParquetTestSet = pytest.importorskip("qpbenchmark.parquet_test_set").ParquetTestSet
 
@@ -131,13 +133,19 @@ def test_parquet_is_a_qpbenchmark_test_set(tmp_path: Path) -> None:
         title = "scara-qp"
         sparse_only = False
 
-    problems = list(Sequence(dump(tmp_path, "parquet")))
-    x = load_npz(dump(tmp_path, "npz"))["x"]
+    uncull = ("--set", "safety.cull=false")
+    problems = list(Sequence(dump(tmp_path, "parquet", *uncull)))
+    d = load_npz(dump(tmp_path, "npz", *uncull))
+    x, off = d["x"], d["row_offsets"]
     assert [p.name for p in problems] == [f"{SCENARIO}_points_{k:05d}" for k in range(S)]
     for k, problem in enumerate(problems):
         sol = qpsolvers.solve_problem(problem, solver="quadprog")
         assert sol.found, k
         np.testing.assert_allclose(sol.x, x[k], atol=1e-6, err_msg=f"step {k}")
+        G = d["G"][off[k] : off[k + 1]]
+        assert G.shape == (24, 2 * N)
+        np.testing.assert_array_equal(problem.G, G, err_msg=f"step {k}")
+        np.testing.assert_array_equal(problem.h, d["h"][off[k] : off[k + 1]])
 
 
 def test_format_from_the_suffix(tmp_path: Path) -> None:
@@ -231,3 +239,33 @@ def test_every_format_holds_the_reference_and_the_metadata(tmp_path: Path) -> No
         np.testing.assert_array_equal(np.empty(0) if z is None else z, want)
     np.testing.assert_array_equal(mat["x_ref"], npz["x_ref"])
     np.testing.assert_array_equal(mat["z_ref"].ravel(), npz["z_ref"])
+
+
+def test_the_convention_is_the_one_the_arrays_follow(tmp_path: Path) -> None:
+    """The stored convention reads 'Gx <= h' (its text is what a reader of the file goes by),
+    and the arrays obey exactly that: the command x of every step satisfies G x <= h
+    and the box.
+    (test_reference_solution_and_duals checks stationarity of 1/2 x'Hx + f'x.)"""
+    assert CONVENTION == "min 1/2 x'Hx + f'x s.t. Gx <= h, lb <= x <= ub"
+    d = load_npz(dump(tmp_path, "npz", "--set", "safety.cull=false"))
+    assert str(d["convention"]) == CONVENTION
+    off, x = d["row_offsets"], d["x"]
+    slack = [d["h"][off[k] : off[k + 1]] - d["G"][off[k] : off[k + 1]] @ x[k] for k in range(S)]
+    assert min(s.min() for s in slack) >= -1e-9
+    assert (d["lb"] <= x).all() and (x <= d["ub"]).all()
+
+
+def test_the_suffix_is_read_whatever_its_case_and_must_agree_with_format(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """q.MAT is a MAT file (it was npz); --format mat into q.parquet is refused before the
+    simulation (it wrote MAT bytes under a Parquet name), and nothing is written."""
+    from scipy.io import loadmat
+
+    argv = ["dump-qps", SCENARIO, "--set", "duration=0.01", "--out"]
+    assert main([*argv, str(tmp_path / "q.MAT")]) == 0
+    assert loadmat(tmp_path / "q.MAT")["x"].shape == (10, 2 * N)
+    capsys.readouterr()
+    assert main([*argv, str(tmp_path / "q.parquet"), "--format", "mat"]) == 2
+    assert "names a .parquet file" in capsys.readouterr().err
+    assert not (tmp_path / "q.parquet").exists()

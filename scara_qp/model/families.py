@@ -6,6 +6,8 @@ use (registered())."""
 
 from __future__ import annotations
 
+import copy
+import functools
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -19,14 +21,17 @@ from ..core.plugins import load_group
 class Family:
     """A family of generated scenarios. `build(match, src)` returns the raw scenario table for a
     name that `pattern` matched in full (src: the name, for error messages); `describe` is the
-    phrase that lists the family in messages and `scara-qp list`. A family that sweeps can draw
-    populations from names its members `NAME-N:seed=S` (pattern matches them) and gives the
-    robot counts N it takes, `robots` = (min, max); None: no populations."""
+    phrase that lists the family in messages and `scara-qp list`; `spell(match)` is the name's
+    one spelling (random-05:seed=03 and random-5:seed=3 are one scenario, so one run key). A
+    family that sweeps can draw populations from names its members `NAME-N:seed=S` (pattern
+    matches them) and gives the robot counts N it takes, `robots` = (min, max); None: no
+    populations."""
 
     name: str
     pattern: re.Pattern[str]
     build: Callable[[re.Match[str], str], dict[str, Any]]
     describe: str
+    spell: Callable[[re.Match[str]], str]
     robots: tuple[int, int] | None = None
 
     def member(self, n: int, seed: int) -> str:
@@ -42,6 +47,7 @@ def register_family(family: Family) -> Family:
     if not isinstance(family, Family):
         raise TypeError(f"{family!r} is not a scara_qp.Family")
     FAMILIES[family.name] = family
+    _built.cache_clear()
     return family
 
 
@@ -59,12 +65,30 @@ def registered() -> dict[str, Family]:
 
 
 def resolve(spec: str) -> dict[str, Any] | None:
-    """The raw table of the generated scenario a name stands for, None if no family matches."""
+    """The raw table of the generated scenario a name stands for (a fresh copy), None if no
+    family matches. Each name is generated once per process (a name gives the same scenario
+    every time): a sweep reads every scenario before its worker processes fork, so they inherit
+    them instead of generating each again for every run."""
+    raw = _built(spec)
+    return None if raw is None else copy.deepcopy(raw)
+
+
+@functools.lru_cache(maxsize=4096)
+def _built(spec: str) -> dict[str, Any] | None:
     for family in registered().values():
         match = family.pattern.fullmatch(spec)
         if match:
             return family.build(match, spec)
     return None
+
+
+def canonical(spec: str) -> str:
+    """The one spelling of a family's name (spec itself if no family matches)."""
+    for family in registered().values():
+        match = family.pattern.fullmatch(spec)
+        if match:
+            return family.spell(match)
+    return spec
 
 
 def describe() -> str:

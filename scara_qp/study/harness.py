@@ -41,7 +41,7 @@ KEY_COLUMNS = ["group", *KEY_FIELDS]
 PROVENANCE = ["version", "commit", "code", "environment"]  # what made a row (provenance())
 REUSED_ON = ["version", "code", "environment"]  # a row stands where these are today's: not commit
 TEXT_COLUMNS = ["group", "scenario", "variant", "model", "backend", "profile", "digest", "error"]
-TEXT_COLUMNS += PROVENANCE + ["population", "reference_solver"]
+TEXT_COLUMNS += PROVENANCE + ["population", "loop", "reference_solver"]
 EMPTY_OK = ["variant", "population", "error", "reference_solver"]  # where '' is a value
 WRITE_SHARE = 0.05  # summary.csv is rewritten after a row unless that would pass this share
 THROTTLE_FROM = 0.02  # [s] ... of the wall time, once one write takes longer than this
@@ -105,9 +105,10 @@ def execute(
         "solve_us_sgm": shifted_geomean(trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US),
         "eps_applied": "eps" in backend.options,
         "reference_solver": describe(trace.reference_by),
+        "loop": trace.loop,  # compiled or python: the timings' meaning differs
     }
-    if keep_dir is not None and not task.population:  # population runs: their rows suffice
-        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))
+    if keep_dir is not None and task.drawn:  # the figures' runs: their traces (compact)
+        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"), timing=not task.accuracy)
     return row
 
 
@@ -119,7 +120,7 @@ def read_results(path: Path) -> pd.DataFrame:
         text = verify_rows(path.read_text(encoding="utf-8"), path)
         header = next(csv.reader(io.StringIO(text)), [])
         conv = {c: str for c in TEXT_COLUMNS if c in header}  # digits stay text
-        df = pd.read_csv(io.StringIO(text), converters=conv)
+        df = pd.read_csv(io.StringIO(text), converters=conv)  # reads repr() back exactly
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error) as e:
         raise ResultsError(
             f"{path}: not a readable results table ({e}); move it away or pick another --out"
@@ -188,7 +189,10 @@ def run_sweep(
         _write(df, path)
     df.attrs["reused"] = len(finished)
     df.attrs["reused_from"] = sorted(set(done[reuse]["commit"].astype(str)))
-    df.attrs["dropped"] = int((~reuse).sum())
+    keys = {t.key for t in sweep.tasks}
+    rerun = [r["error"] != "" and run_key(r) in keys for r in done[~reuse].to_dict("records")]
+    df.attrs["rerun"] = sum(rerun)  # failed rows of this sweep's runs: run again, not dropped
+    df.attrs["dropped"] = int((~reuse).sum()) - sum(rerun)
     return df
 
 
@@ -248,7 +252,9 @@ def _write(df: pd.DataFrame, path: Path) -> float:
     is on disk), then WRITE_SHARE of the wall time at most goes to rewriting it (what a kill
     then loses is the rows of that interval, which a resume runs again)."""
     start = time.monotonic()
-    atomic_write(path, sign_rows(_canonical(df).to_csv(index=False, float_format="%.10g")))
+    table = _canonical(df)
+    table = table.assign(duration=[repr(float(v)) for v in table["duration"]])  # a key: exact
+    atomic_write(path, sign_rows(table.to_csv(index=False, float_format="%.10g")))
     now = time.monotonic()
     spent = now - start
     return now + spent / WRITE_SHARE if spent > THROTTLE_FROM else now

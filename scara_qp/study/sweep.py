@@ -10,7 +10,6 @@ on or off, the repeat.
 from __future__ import annotations
 
 import itertools
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -21,7 +20,8 @@ from ..backends import PROFILES, available, make_backend
 from ..core.errors import ConfigError, ScaraQPError
 from ..model import families
 from ..model import schema as s
-from ..model.scenario import MODELS, Scenario, load, parse_override, read_text
+from ..model.families import canonical
+from ..model.scenario import MODELS, Scenario, load, parse_override, parse_toml, read_text
 
 KEY_FIELDS = (
     "scenario",
@@ -103,6 +103,17 @@ class Task:
         every step): its timings are not reported."""
         return self.repeat == 0
 
+    @property
+    def drawn(self) -> bool:
+        """The report's figures draw this run (its trace is kept): see `drawn`."""
+        return drawn(vars(self))
+
+
+def drawn(fields: Mapping[str, Any]) -> bool:
+    """A run (a Task's fields or a summary row) the report's figures draw: a named scenario as
+    written (no variant, no population) at default settings."""
+    return fields["profile"] == "default" and not fields["variant"] and not fields["population"]
+
 
 def _strings(v: Any, src: str, field: str) -> list[str]:
     if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
@@ -182,7 +193,7 @@ GROUP = {
     "label": (s.text, s.REQUIRED),
     "scenarios": (_strings, None),
     "population": (lambda v, src, f: v, None),
-    "models": (_strings, ["points"]),
+    "models": (_strings, None),  # None: each scenario's own safety.model
     "backends": (_strings, ["all"]),
     "options": (_axes, {}),
     "profiles": (_strings, ["default"]),
@@ -287,7 +298,7 @@ def _variants(group: dict[str, Any], src: str, where: str) -> list[list[str]]:
 def _scenarios(group: dict[str, Any], src: str, where: str) -> tuple[list[str], list[str], str]:
     """The group's scenario names, the population each is drawn from ('' for named ones), and
     a description of them all."""
-    names = list(group.get("scenarios") or [])
+    names = [canonical(name) for name in group.get("scenarios") or []]  # one spelling
     member = [""] * len(names)
     what = ", ".join(names)
     if group.get("population") is not None:
@@ -318,11 +329,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
     anything runs."""
     src = path or default_path()
     text = read_text(Path(src), "sweep")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(src, "", f"TOML syntax error: {e}") from None
-    top = s.table(raw, TOP, src, "")
+    top = s.table(parse_toml(text, src), TOP, src, "")
     if not isinstance(top["group"], list) or not top["group"]:
         raise ConfigError(src, "group", "must be a non-empty array of tables [[group]]")
     tasks: dict[str, Task] = {}
@@ -332,7 +339,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
         where = f"group[{g}]"
         group = s.table(group_raw, GROUP, src, where)
         for field, allowed in (("models", MODELS), ("profiles", tuple(PROFILES))):
-            for k, item in enumerate(group[field]):
+            for k, item in enumerate(group.get(field) or ()):
                 if item not in allowed:
                     raise ConfigError(
                         src, f"{where}.{field}[{k}]", f"must be one of {', '.join(allowed)}"
@@ -348,7 +355,8 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
         described.append((group["label"], what))
         repeats = group.get("repeats") or top["repeats"]
         timed = group.get("timing_scenarios") or len(names)
-        for overrides, model in itertools.product(_variants(group, src, where), group["models"]):
+        models = group.get("models") or [None]
+        for overrides, model in itertools.product(_variants(group, src, where), models):
             loaded = []
             for k, name in enumerate(names):
                 try:
@@ -370,7 +378,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                             group["label"],
                             spec,
                             variant,
-                            model,
+                            model or ",".join(dict.fromkeys(sc.model for sc in loaded)),
                             runs,
                             len(loaded),
                             work,
@@ -382,7 +390,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                         if rep > 0 and k >= timed:
                             continue
                         task = Task(
-                            (group["label"],), name, variant, model, spec, prof, rep,
+                            (group["label"],), name, variant, sc.model, spec, prof, rep,
                             tuple(overrides), sc.duration, sc.n_steps, quick,
                             group["reference"] and rep == 0, digest(sc), member[k],
                         )  # fmt: skip

@@ -55,5 +55,6 @@ JITTER = Family(
     pattern=re.compile(r"jitter-(\d+)(?::seed=(\d+))?"),
     build=lambda m, src: jitter(int(m.group(1)), int(m.group(2) or 0), src),
     describe=f"jitter-N[:seed=S] (N = {ROBOTS[0]}..{ROBOTS[1]}; example plugin)",
+    spell=lambda m: f"jitter-{int(m.group(1))}:seed={int(m.group(2) or 0)}",  # the one spelling
     robots=ROBOTS,
 )

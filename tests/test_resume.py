@@ -429,6 +429,7 @@ def test_repeats_of_one_run_agree_except_timing_and_accuracy(tmp_path: Path) -> 
         "timing_valid",
         "reference",
         "reference_solver",
+        "loop",  # repeat 0 runs the Python loop (the reference solve), timed repeats compiled
     }
     skip |= {c for c in df.columns if c.startswith("opt_error")}
     cols = [c for c in df.columns if c not in skip]

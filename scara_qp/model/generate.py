@@ -331,6 +331,7 @@ def seeded_family(
         lambda m, src: draw(int(m.group(1)), int(m.group(2) or 0), src),
         f"{name}-N[:seed=S] (N = {robots[0]}..{robots[1]}, S >= 0; seed 0 if omitted)",
         lambda m: f"{name}-{int(m.group(1))}:seed={int(m.group(2) or 0)}",
+        robots=robots,
     )
 
 

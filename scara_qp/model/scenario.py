@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import errno
+import hashlib
 import json
 import math
 import os
@@ -125,6 +126,12 @@ class Scenario:
     def to_toml(self) -> str:
         """The scenario as TOML text that loads back to the same scenario."""
         return to_toml(self.raw)
+
+    @property
+    def digest(self) -> str:
+        """12 hex digits of the SHA-256 of to_toml() (every field, defaults filled): the
+        scenario's identity in run keys and exported files."""
+        return hashlib.sha256(self.to_toml().encode()).hexdigest()[:12]
 
 
 def _trajectory(raw: Any, src: str, prefix: str) -> dict[str, Any]:

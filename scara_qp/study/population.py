@@ -133,7 +133,7 @@ KEYS = [
     "backend", "runs", "safe", "link_safe", "crossed", "depth", "depth_max", "slack_max",
     "tracking", "solve", "solve_p99", "step", "step_max", "substeps", "fallback", "active",
 ]  # fmt: skip
-PAPER_KEYS = ("runs", "safe", "link_safe", "crossed", "depth_max", "tracking", "step")
+PAPER_KEYS = ("runs", "safe", "link_safe", "depth_max", "tracking", "step")
 
 
 def name(population: str, model: str, profile: str, variant: str) -> str:

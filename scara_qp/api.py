@@ -15,6 +15,8 @@ writes it as PNG, PDF or SVG.
 from __future__ import annotations
 
 import io
+import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,9 +24,11 @@ from typing import Any
 import pandas as pd
 
 from .backends import Backend, make_backend
-from .model.scenario import Scenario, apply_overrides, load, validate
+from .core.errors import ConfigError
+from .core.writable import out_folder
+from .model.scenario import Scenario, apply_overrides, load, override_item, validate
 from .simulation.metrics import summarize
-from .simulation.outputs import steps_csv, trace_csv, write_run
+from .simulation.outputs import RUN_FILES, steps_csv, trace_csv, write_run
 from .simulation.simulate import Trace, simulate
 
 
@@ -38,35 +42,65 @@ class Result:
     steps: pd.DataFrame
     summary: dict[str, Any]
 
-    def save(self, out: str | Path) -> Path:
-        """Write trace.csv, steps.csv and summary.json into the folder out; returns it."""
-        out = Path(out)
-        write_run(self.record, out)
-        return out
+    def save(self, out: str | os.PathLike[str]) -> Path:
+        """Write trace.csv, steps.csv and summary.json into the folder out (all or none);
+        returns it. An empty path is a ConfigError, never the current folder."""
+        path = out_folder(os.fspath(out), RUN_FILES, flag="Result.save")
+        write_run(self.record, path)
+        return path
 
 
-def _scenario(spec: str | Scenario, overrides: list[str] | None, model: str | None) -> Scenario:
+def _scenario(spec: str | Scenario, overrides: list[str], model: str | None) -> Scenario:
     """A Scenario from a name or path (scenario.load) or a Scenario, overridden the same way."""
     if not isinstance(spec, Scenario):
         return load(spec, overrides, model)
-    raw = apply_overrides(spec.raw, list(overrides or []))
+    raw = apply_overrides(spec.raw, overrides)
     if model is not None:
         raw = apply_overrides(raw, [f'safety.model="{model}"'])
     return validate(raw, spec.name)
 
 
+def _wrong(argument: str, wanted: str, got: Any) -> TypeError:
+    return TypeError(f"scara_qp.run: {argument} must be {wanted}, got {got!r}")
+
+
+def _overrides(given: Iterable[str] | Mapping[str, Any] | None) -> list[str]:
+    """--set items from a list of 'section.key=value' strings or a mapping {field: value}."""
+    if given is None:
+        return []
+    if isinstance(given, Mapping):
+        return [override_item(str(k), v) for k, v in given.items()]
+    wanted = "a list of 'section.key=value' strings or a mapping {field: value}"
+    if isinstance(given, str | bytes) or not isinstance(given, Iterable):
+        raise _wrong("overrides", wanted, given)
+    items = list(given)
+    for item in items:
+        if not isinstance(item, str):
+            raise _wrong("overrides", wanted, item)
+    return items
+
+
 def run(
-    scenario: str | Scenario,
+    scenario: str | os.PathLike[str] | Scenario,
     backend: str | Backend = "daqp",
     model: str | None = None,
-    overrides: list[str] | None = None,
+    overrides: Iterable[str] | Mapping[str, Any] | None = None,
     reference: bool = False,
 ) -> Result:
     """Simulate a scenario (a preset name, a TOML path, line-N / grid-N, or a Scenario) with a
-    backend (a spec such as "rnn:k0=1e3", or a Backend). overrides: `--set`-style fields
-    ("duration=2", "safety.d0=0.05"); model: points, closest or capsules; reference: also solve
-    each QP with the high-accuracy reference (the optimality error)."""
-    sc = _scenario(scenario, overrides, model)
+    backend (a spec such as "rnn:k0=1e3", or a Backend). overrides: `--set`-style fields, as
+    strings ["duration=2", "safety.d0=0.05"] or a mapping {"duration": 2, "safety.d0": 0.05};
+    model: points, closest or capsules; reference: also solve each QP with the high-accuracy
+    reference (the optimality error). An argument of the wrong type is a TypeError naming it."""
+    if isinstance(scenario, os.PathLike):
+        scenario = os.fspath(scenario)
+    if not isinstance(scenario, str | Scenario):
+        raise _wrong("scenario", "a name, a path or a Scenario", scenario)
+    if not isinstance(backend, str | Backend):
+        raise _wrong("backend", "a spec string or a Backend", backend)
+    if model is not None and not isinstance(model, str):
+        raise _wrong("model", "None or a model name", model)
+    sc = _scenario(scenario, _overrides(overrides), model)
     solver = make_backend(backend) if isinstance(backend, str) else backend
     record = simulate(sc, solver, reference=reference)
     return Result(
@@ -78,14 +112,28 @@ def run(
 
 
 def bench(
-    sweep_file: str | Path | None, out: str | Path, quick: bool = False, **options: Any
+    sweep_file: str | os.PathLike[str] | None,
+    out: str | os.PathLike[str],
+    quick: bool = False,
+    force: bool = False,
+    **options: Any,
 ) -> pd.DataFrame:
     """Run a sweep file (None: the packaged default) into the folder out (summary.csv, resumed
     if there) and return its table, one row per run: harness.run_sweep on sweep.read_sweep
     (quick: as `bench --quick`), options (workers, scheduler, ...) passed to run_sweep. The
-    population statistics of the table: scara_qp.population.statistics(per_run(table))."""
+    folder rules of `scara-qp bench` hold: a non-empty folder bench did not make, or one
+    whose summary.csv holds rows this sweep does not run, is refused unless force, and a
+    bench already writing into it holds its lock (ResultsError). The population statistics of
+    the table: scara_qp.population.statistics(per_run(table))."""
     from .study.harness import run_sweep
+    from .study.integrity import check_owned, locked
     from .study.sweep import read_sweep
 
-    sweep = read_sweep(None if sweep_file is None else str(sweep_file), quick=quick)
-    return run_sweep(sweep, Path(out), **options)
+    workers = options.get("workers", 1)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError("workers", repr(workers), "must be a positive integer")
+    path = out_folder(os.fspath(out), (), flag="out")
+    sweep = read_sweep(None if sweep_file is None else os.fspath(sweep_file), quick=quick)
+    check_owned(path, force)
+    with locked(path):
+        return run_sweep(sweep, path, force=force, **options)

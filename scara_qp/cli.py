@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import re
 import sys
@@ -14,7 +15,6 @@ from .core.writable import out_file, out_folder
 from .model.scenario import MODELS
 from .study.integrity import MARKER, check_owned, locked
 
-RUN_FILES = ("trace.csv", "steps.csv", "summary.json")  # what run --out writes
 BENCH_FILES = (
     "summary.csv", "summary.md", "summary.tex", "environment.json", "README.md",
     "population.csv", "population_runs.csv", MARKER,
@@ -74,11 +74,13 @@ def _progress(total: int, label: str):
 
 def cmd_run(args: argparse.Namespace) -> int:
     from .simulation.metrics import summarize
-    from .simulation.outputs import write_run
+    from .simulation.outputs import RUN_FILES, write_run
     from .simulation.simulate import simulate
 
     out = None if args.out is None else out_folder(args.out, RUN_FILES)
     sc, backend = _load(args)
+    if out is not None:
+        _check_files_memory(sc, args.out)
     update, close = _progress(sc.n_steps, f"{sc.name} {backend.spec}")
     trace = simulate(sc, backend, reference=args.reference, progress=update)
     close()
@@ -92,6 +94,24 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"fallbacks {m['fallbacks']}" + (f" -> {args.out}" if args.out else "")
     )
     return 0
+
+
+def _check_files_memory(sc, given: str) -> None:
+    """The memory guard with the cost of writing trace.csv and steps.csv counted too."""
+    from .model.scenario import MEMORY_ENV, memory_limit, trace_bytes
+    from .simulation.outputs import run_files_bytes
+
+    need = trace_bytes(sc.n_steps, sc.n_robots) + run_files_bytes(sc.n_steps, sc.n_robots)
+    limit = memory_limit()
+    if need > limit:
+        raise ConfigError(
+            "--out",
+            given,
+            f"{sc.n_steps:.3g} steps of {sc.n_robots} robots need an estimated {need / 1e9:.3g} "
+            f"GB to simulate and write trace.csv and steps.csv, over the limit of "
+            f"{limit / 1e9:.3g} GB; run without --out, shorten duration, raise dt, or raise the "
+            f"limit with the environment variable {MEMORY_ENV}",
+        )
 
 
 def cmd_dump(args: argparse.Namespace) -> int:
@@ -155,7 +175,7 @@ def backends_markdown() -> str:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from .study.environment import environment
-    from .study.harness import run_sweep
+    from .study.harness import earlier_rows, run_sweep
     from .study.plots import FORMATS as FIGURE_FORMATS
     from .study.publish import write_report
     from .study.sweep import read_sweep
@@ -179,8 +199,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     accuracy_runs = sum(t.accuracy for t in sweep.tasks)
     workers = args.workers if args.scheduler else bounded_workers(args.workers, accuracy_runs)
     with locked(out):
+        todo = len(sweep.tasks) - int(earlier_rows(sweep, out, args.force)[1].sum())
+        print(
+            f"scara-qp: sweep {sweep.name}: {len(sweep.tasks)} runs, {todo} to run",
+            file=sys.stderr,
+            flush=True,
+        )
         bar, close = _sweep_progress(len(sweep.tasks), sweep.name)
-        df = run_sweep(sweep, out, workers=workers, scheduler=args.scheduler, progress=bar)
+        df = run_sweep(
+            sweep, out, workers=workers, scheduler=args.scheduler, progress=bar, force=args.force
+        )
         close()
         env = environment(
             sweep=sweep.name,
@@ -302,7 +330,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--force",
         action="store_true",
-        help="write into a non-empty --out folder that bench did not make",
+        help="write into a non-empty --out folder that bench did not make, and drop the rows "
+        "of its summary.csv that this sweep does not run",
     )
     p.add_argument(
         "--format",
@@ -339,6 +368,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("scara-qp: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:
+        if e.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        where = e.filename or "a result file"
+        print(f"scara-qp: error: cannot write {where}: no space left on device", file=sys.stderr)
+        return EXIT_USER_ERROR
 
 
 if __name__ == "__main__":

@@ -1287,7 +1287,7 @@ def test_rnn_gain_that_would_hang_is_refused_before_the_first_step(
 ) -> None:
     argv = ["run", "paper-encounter", "--set", "dt=0.01", "--set", "duration=0.05"]
     rc, out, err = cli(capsys, *argv, "--backend", "rnn:k0=1e9", "--out", str(tmp_path / "o"))
-    assert_user_error(rc, err, "rnn: k0 dt = 1e+07", "at most 1e+06")
+    assert_user_error(rc, err, "rnn: k0 dt max(1, rho) = 1e+07", "at most 1e+06")
     assert out == "" and listing(tmp_path) == {}
 
 

@@ -105,12 +105,12 @@ class RNN(_Network):
         return max(1.0, self.settings["k0"] * dt * max(1.0, self.settings["rho"]))
 
     def start(self, dt: float) -> None:
-        span = self.settings["k0"] * dt
-        if span > MAX_SUBSTEPS:  # the rule gives at least k0 dt substeps (a_max <= 1)
+        span = self.work_per_step(dt)
+        if span > MAX_SUBSTEPS:  # the rule's count with L taken as 1, as the budget counts it
             raise BackendError(
-                f"rnn: k0 dt = {span:.3g} would take at least that many substeps per control "
-                f"step (the stability rule k0 dt / a_max, a_max <= 1); at most {MAX_SUBSTEPS:g} "
-                "are allowed: lower k0 or dt"
+                f"rnn: k0 dt max(1, rho) = {span:.3g} would take about that many substeps per "
+                f"control step (the stability rule k0 dt / a_max, a_max = min(1, 1 / (rho L))); "
+                f"at most {MAX_SUBSTEPS:g} are allowed: lower k0, rho or dt"
             )
         self.dt = dt
         self._warned = False

@@ -335,23 +335,25 @@ def preset_names() -> list[str]:
 
 
 def read(spec: str) -> tuple[dict[str, Any], str]:
-    """The raw table and its source name for a TOML path, a preset name, or a generated family
-    (line-N, grid-N, random-N[:seed=S])."""
+    """The raw table and its source name for a preset name, a generated family (line-N,
+    grid-N, random-N[:seed=S]) or a TOML path, looked up in that order."""
     if not spec.strip():
         raise ConfigError(
             repr(spec),
             "",
             f"empty scenario name; give a TOML file, a preset or {families.describe()}",
         )
-    path = Path(spec)
-    if spec.endswith(".toml") or path.exists():
-        return _parse(read_text(path, "scenario"), spec), spec
+    # a preset's or a family's name is that scenario whatever the folder holds (a file of
+    # that name is read with a suffix or a path: paper-free.toml, ./paper-free)
     if spec in preset_names():
         text = (resources.files("scara_qp.model") / "presets" / f"{spec}.toml").read_text()
         return _parse(text, f"preset {spec}"), f"preset {spec}"
     raw = families.resolve(spec)
     if raw is not None:
         return raw, spec
+    path = Path(spec)
+    if spec.endswith(".toml") or path.exists():
+        return _parse(read_text(path, "scenario"), spec), spec
     raise ConfigError(
         spec,
         "",
@@ -424,23 +426,50 @@ def load(
     """Load, override (--set, then --model) and validate a scenario; with max_steps, a scenario
     of more steps then runs its whole duration in max_steps steps (dt = duration / max_steps:
     the same motion sampled coarser, every encounter in it; --quick)."""
-    raw, src = read(spec)
+    read_raw, src = read(spec)
     overrides = list(overrides or [])
-    raw = apply_overrides(raw, overrides)
-    if model is not None:
-        raw = apply_overrides(raw, [f'safety.model="{model}"'])
+    models = [] if model is None else [f'safety.model="{model}"']
     try:
-        scenario = validate(raw, src)
+        scenario = validate(apply_overrides(read_raw, overrides + models), src)
     except ConfigError as e:
-        item = _override_of(e.field, list(overrides or []))
+        item = _override_of(e.field, overrides) or _culprit(read_raw, overrides, models, e, src)
         if item is None:
             raise
         raise ConfigError(f"--set {item}", e.field, e.message) from None
     if max_steps is not None and scenario.n_steps > max_steps:
         coarse = copy.deepcopy(scenario.raw)
         coarse["dt"] = scenario.duration / max_steps
-        return validate(coarse, src)
+        try:
+            return validate(coarse, src)
+        except ConfigError as e:  # a derived check (gain dt <= 2) that the coarser dt fails
+            raise ConfigError(
+                f"--quick on {src} (the sweep's quick_steps = {max_steps} makes dt = "
+                f"{coarse['dt']:g} s)",
+                e.field,
+                f"{e.message}; raise quick_steps",
+            ) from None
     return scenario
+
+
+def _culprit(
+    raw: dict[str, Any], overrides: list[str], models: list[str], error: ConfigError, src: str
+) -> str | None:
+    """The last --set item without which the error's field passes (a derived check such as
+    gain dt <= 2 fails on safety.gain when it is dt that was set), or None."""
+    for k in reversed(range(len(overrides))):
+        rest = overrides[:k] + overrides[k + 1 :]
+        try:
+            validate(apply_overrides(raw, rest + models), src)
+        except ConfigError as e:
+            if e.field == error.field:
+                continue
+        return overrides[k]
+    return None
+
+
+def override_item(field: str, value: Any) -> str:
+    """The --set item that sets field to value: ("duration", 2) -> 'duration=2'."""
+    return f"{field}={_toml_value(value)}"
 
 
 def _override_of(field: str, overrides: list[str]) -> str | None:

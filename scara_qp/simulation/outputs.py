@@ -58,15 +58,30 @@ _FILE_MODE = 0o666 & ~_UMASK
 
 def atomic_write(path: Path, data: str | bytes) -> None:
     """Write data to path through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    atomic_write_all(path.parent, {path.name: data})
+
+
+def atomic_write_all(folder: Path, files: dict[str, str | bytes]) -> None:
+    """Write every file of `files` (name: data) into folder, or none of them: each goes to a
+    temporary file in folder first, renamed into place only once all are written (a full
+    disk leaves the old set whole). An OSError names the file it was writing."""
+    folder.mkdir(parents=True, exist_ok=True)
+    temps: dict[str, str] = {}
+    name = ""
     try:
-        os.fchmod(fd, _FILE_MODE)  # mkstemp makes 0600; results are meant to be shared
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data.encode() if isinstance(data, str) else data)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
+        for name, data in files.items():
+            fd, temps[name] = tempfile.mkstemp(dir=folder, prefix=f".{name}.")
+            os.fchmod(fd, _FILE_MODE)  # mkstemp makes 0600; results are meant to be shared
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data.encode() if isinstance(data, str) else data)
+        for name in files:
+            os.replace(temps[name], folder / name)
+            del temps[name]
+    except BaseException as e:
+        for tmp in temps.values():
+            os.unlink(tmp)
+        if isinstance(e, OSError) and e.filename is None:
+            raise OSError(e.errno, e.strerror, str(folder / name)) from None
         raise
 
 
@@ -77,6 +92,16 @@ def _csv(header: str, columns: list[np.ndarray], formats: list[str]) -> str:
         table[:, k] = c
     np.savetxt(buf, table, fmt=formats, delimiter=",", header=header, comments="")
     return buf.getvalue()
+
+
+CSV_BYTES_PER_VALUE = 150  # [bytes] peak memory per value while a table's text is built
+
+
+def run_files_bytes(steps: int, robots: int) -> int:
+    """[bytes] the memory write_run needs beyond the trace arrays: trace.csv's and steps.csv's
+    values (an object table, its text, the text encoded), CSV_BYTES_PER_VALUE each."""
+    values = steps * (len(TRACE_COLUMNS.split(",")) * robots + len(STEP_COLUMNS.split(",")))
+    return CSV_BYTES_PER_VALUE * values
 
 
 def trace_csv(trace: Trace) -> str:
@@ -151,12 +176,15 @@ def _json(obj: Any) -> str:
     return json.dumps(plain(obj), indent=2, allow_nan=False)
 
 
+RUN_FILES = ("trace.csv", "steps.csv", "summary.json")  # what write_run (run --out) writes
+
+
 def write_run(trace: Trace, out: Path) -> dict[str, Any]:
-    """Write trace.csv, steps.csv and summary.json into out; returns the summary."""
+    """Write trace.csv, steps.csv and summary.json into out, all or none (never a new file
+    beside an old one); returns the summary."""
     data = summary(trace)
-    atomic_write(out / "trace.csv", trace_csv(trace))
-    atomic_write(out / "steps.csv", steps_csv(trace))
-    atomic_write(out / "summary.json", _json(data) + "\n")
+    texts = (trace_csv(trace), steps_csv(trace), _json(data) + "\n")
+    atomic_write_all(out, dict(zip(RUN_FILES, texts, strict=True)))
     return data
 
 

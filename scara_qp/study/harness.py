@@ -4,11 +4,14 @@ summary.csv has one row per Task (its key: scenario, variant, model, backend spe
 repeat, duration, quick, reference, scenario digest) with every metric and what made it
 (package version, commit, source digest, taken once per sweep). It is rewritten atomically
 after each finished row (once a write takes over THROTTLE_FROM: after the first row that comes
-WRITE_SHARE's interval after the last write), so an interrupted sweep resumes where it
-stopped; a row is reused only when its key
-is one of the sweep's, version, commit and sources are today's and it did not fail (failed
-rows run again); every other row is dropped (and counted). A file that does not parse as this
-table, or whose row digests (integrity.sign_rows) do not match, is reported, never appended to.
+WRITE_SHARE's interval after the last write, and on Ctrl-C), and the progress line announces
+a row only once it is on disk, so an interrupted sweep resumes where it stopped and loses no
+row it announced. A row is reused only when its key is one of the sweep's, version, commit
+and sources are today's and it did not fail; its group and population labels are today's.
+A row of the sweep's keys that is not reused (other code, or failed) stays in the file until
+its new run replaces it. A row whose key is not the sweep's would be dropped: run_sweep
+refuses unless force. A file that does not parse as this table, or whose row digests
+(integrity.sign_rows) do not match, is reported, never appended to.
 """
 
 from __future__ import annotations
@@ -16,9 +19,13 @@ from __future__ import annotations
 import csv
 import io
 import math
+import multiprocessing
+import os
+import threading
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -33,13 +40,13 @@ from ..simulation.outputs import atomic_write, save_trace
 from ..simulation.simulate import Trace, simulate
 from .environment import provenance
 from .integrity import ResultsError, mark, sign_rows, verify_rows
-from .sweep import KEY_FIELDS, Sweep, Task, digest, run_file, run_key
+from .sweep import KEY_FIELDS, Sweep, Task, digest, run_key, trace_file
 
 KEY_COLUMNS = ["group", *KEY_FIELDS]
 PROVENANCE = ["version", "commit", "code"]
 TEXT_COLUMNS = ["group", "scenario", "variant", "model", "backend", "profile", "digest", "error"]
 TEXT_COLUMNS += PROVENANCE + ["population"]
-EMPTY_OK = ["variant", "population", "error"]  # text columns where '' is a value
+EMPTY_OK = ["group", "variant", "population", "error"]  # text columns where '' is a value
 WRITE_SHARE = 0.05  # summary.csv is rewritten after a row unless that would pass this share
 THROTTLE_FROM = 0.02  # [s] ... of the wall time, once one write takes longer than this
 SHIFT_US = 10.0  # shift of the shifted geometric mean of solve times [us] (as qpbenchmark)
@@ -71,15 +78,27 @@ def shifted_geomean(values: np.ndarray, shift: float) -> float:
     return float(np.exp(np.mean(np.log(v + shift))) - shift) if v.size else math.nan
 
 
+def _row(task: Task, made_by: dict[str, str]) -> dict[str, Any]:
+    """A task's row as far as it is known before the run: key, provenance, population."""
+    row: dict[str, Any] = {c: getattr(task, c) for c in KEY_COLUMNS} | made_by
+    row["population"] = task.population
+    row["timing_valid"] = not task.accuracy
+    return row
+
+
+def failed_row(task: Task, made_by: dict[str, str], error: str) -> dict[str, Any]:
+    """The row of a task that did not finish (error says why); a resume runs it again."""
+    return _row(task, made_by) | {"error": error}
+
+
 def execute(
     task: Task, keep_dir: str | None, made_by: dict[str, str] | None = None
 ) -> dict[str, Any]:
     """Simulate one task and return its summary row, stamped with made_by (provenance() of the
-    sweep that runs it; taken here when None). Failures are data: a run that raises becomes a
-    row with error set, never a crash of the sweep."""
-    row: dict[str, Any] = {c: getattr(task, c) for c in KEY_COLUMNS} | (made_by or provenance())
-    row["population"] = task.population
-    row["timing_valid"] = not task.accuracy
+    sweep that runs it; taken here when None), its trace kept in keep_dir (trace_file). Failures
+    are data: a run that raises, or whose trace cannot be written, becomes a row with error set,
+    never a crash of the sweep."""
+    made_by = made_by or provenance()
     try:
         steps = task.steps if task.quick else None
         sc = load(task.scenario, list(task.overrides), task.model, steps)
@@ -87,24 +106,27 @@ def execute(
             raise ScaraQPError(f"{task.scenario}: its content changed since the sweep was read")
         backend = task_backend(task)
         trace = simulate(sc, backend, reference=task.reference)
+        if keep_dir is not None and not task.population:  # population runs: rows suffice
+            save_trace(trace, trace_file(Path(keep_dir), task.key))
     except Exception as e:  # noqa: BLE001 - recorded in the row
-        row["error"] = f"{type(e).__name__}: {e}"
-        return row
+        return failed_row(task, made_by, f"{type(e).__name__}: {e}")
     m = summarize(trace)
     ok = step_success(trace, CHECK_TOL[task.profile])
-    row |= m
-    row |= {
-        "error": "",
-        "spec": backend.spec,
-        "n_robots": sc.n_robots,
-        "d0": sc.d0,
-        "success_rate": float(ok.mean()),
-        "solve_us_sgm": shifted_geomean(trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US),
-        "eps_applied": "eps" in backend.options,
-    }
-    if keep_dir is not None and not task.population:  # population runs: their rows suffice
-        save_trace(trace, run_file(Path(keep_dir), task.key, ".npz"))
-    return row
+    return (
+        _row(task, made_by)
+        | m
+        | {
+            "error": "",
+            "spec": backend.spec,
+            "n_robots": sc.n_robots,
+            "d0": sc.d0,
+            "success_rate": float(ok.mean()),
+            "solve_us_sgm": shifted_geomean(
+                trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US
+            ),
+            "eps_applied": "eps" in backend.options,
+        }
+    )
 
 
 def read_results(path: Path) -> pd.DataFrame:
@@ -115,7 +137,9 @@ def read_results(path: Path) -> pd.DataFrame:
         text = verify_rows(path.read_text(encoding="utf-8"), path)
         header = next(csv.reader(io.StringIO(text)), [])
         conv = {c: str for c in TEXT_COLUMNS if c in header}  # digits stay text
-        df = pd.read_csv(io.StringIO(text), converters=conv)
+        # text is text ("NA", "null" and "" are labels); numbers: an empty field is NaN
+        na = {c: ["", "nan", "NaN"] for c in header if c not in conv}
+        df = pd.read_csv(io.StringIO(text), converters=conv, keep_default_na=False, na_values=na)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, csv.Error) as e:
         raise ResultsError(
             f"{path}: not a readable results table ({e}); move it away or pick another --out"
@@ -126,10 +150,8 @@ def read_results(path: Path) -> pd.DataFrame:
             f"{path}: corrupted results table (no column {missing[0]!r}); move it away or pick "
             "another --out"
         )
-    for c in EMPTY_OK:  # an empty field reads as NaN whatever the converter
-        if c in df:
-            df[c] = ["" if pd.isna(v) else str(v) for v in df[c]]
-    if df[KEY_COLUMNS].isna().any().any():
+    keys = df[[c for c in KEY_COLUMNS if c not in EMPTY_OK]]
+    if (keys.isna() | (keys.astype(str) == "")).any().any():
         raise ResultsError(f"{path}: corrupted results table (a row with empty key fields)")
     df["quick"] = df["quick"].astype(str) == "True"
     return df
@@ -143,49 +165,90 @@ def run_sweep(
     scheduler: str | None = None,
     keep_traces: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    force: bool = False,
 ) -> pd.DataFrame:
     """Run every unfinished task of the sweep into out/summary.csv and return the table.
 
     Accuracy runs (repeat 0) go to a process pool of `workers` (or the Dask cluster at
     `scheduler`); timing runs (repeat >= 1) run afterwards one at a time in this process.
+    progress(done, total) is called once per finished row, after that row is on disk. Rows
+    whose key is not one of the sweep's would be dropped: a ResultsError unless force.
     """
     path = out / "summary.csv"
-    done = read_results(path)
-    mark(out)
     now = provenance()  # once: every row of this sweep is stamped with the same code
-    reuse = reusable(done, sweep, now)
-    rows = done[reuse].to_dict("records")
+    done, reuse = earlier_rows(sweep, out, force, now)
+    mark(out)
+    tasks = {t.key: t for t in sweep.tasks}
+    records = done.to_dict("records")
+    keys = [run_key(r) for r in records]
+    # labels describe the sweep, not the run: a reused row takes today's group and population
+    rows = [
+        r | {"group": tasks[k].group, "population": tasks[k].population}
+        for r, k, ok in zip(records, keys, reuse, strict=True)
+        if ok
+    ]
+    # rows of the sweep's keys made by other code, or failed: kept until their new run is in
+    stale = {k: r for r, k, ok in zip(records, keys, reuse, strict=True) if not ok and k in tasks}
     finished = {run_key(r) for r in rows}
     todo = [t for t in sweep.tasks if t.key not in finished]
-    keep = str(out / "runs") if keep_traces else None
-    total, count = len(sweep.tasks), len(finished)
-
+    keep = str(out.absolute() / "runs") if keep_traces else None  # workers may have other cwds
+    total = len(sweep.tasks)
+    count = announced = len(finished)
     next_write = -math.inf
 
+    def flush() -> None:
+        """Write the table, then announce the rows it holds that were not announced yet."""
+        nonlocal next_write, announced
+        table = pd.DataFrame(rows + list(stale.values()), columns=None if rows else done.columns)
+        next_write = _write(_ordered(table, sweep), path)
+        for k in range(announced + 1, count + 1):
+            if progress is not None:
+                progress(k, total)
+        announced = count
+
     def record(row: dict[str, Any]) -> None:
-        nonlocal count, next_write
+        nonlocal count
         rows.append(row)
+        stale.pop(run_key(row), None)
         count += 1
         if time.monotonic() >= next_write:
-            next_write = _write(_ordered(pd.DataFrame(rows), sweep), path)
-        if progress is not None:
-            progress(count, total)
+            flush()
 
     accuracy = [t for t in todo if t.accuracy]
     timing = [t for t in todo if not t.accuracy]
-    if not todo:  # nothing to run: still drop the rows that were not reused
-        _write(_ordered(pd.DataFrame(rows, columns=done.columns), sweep), path)
-    for row in _parallel(accuracy, keep, now, workers, scheduler):
-        record(row)
-    for task in timing:
-        record(execute(task, keep, now))
-    df = _canonical(_ordered(pd.DataFrame(rows), sweep))
-    if todo:
-        _write(df, path)
+    try:
+        for row in _parallel(accuracy, keep, now, workers, scheduler):
+            record(row)
+        for task in timing:
+            record(execute(task, keep, now))
+    except KeyboardInterrupt:
+        if count > announced:  # Ctrl-C: the finished rows a throttled write held back
+            flush()
+        raise
+    flush()  # also when nothing ran: the labels of reused rows, the rows dropped under force
+    df = _canonical(_ordered(pd.DataFrame(rows, columns=None if rows else done.columns), sweep))
     df.attrs["reused"] = len(finished)
     df.attrs["reused_from"] = sorted(set(done[reuse]["commit"].astype(str)))
-    df.attrs["dropped"] = int((~reuse).sum())
+    df.attrs["dropped"] = len(done) - len(finished)
     return df
+
+
+def earlier_rows(
+    sweep: Sweep, out: Path, force: bool = False, now: dict[str, str] | None = None
+) -> tuple[pd.DataFrame, pd.Series]:
+    """The rows of out/summary.csv and which of them the sweep reuses (reusable); a
+    ResultsError when some have a key that is not the sweep's (a bench would drop them),
+    unless force."""
+    done = read_results(out / "summary.csv")
+    keys = {t.key for t in sweep.tasks}
+    foreign = sum(run_key(r) not in keys for r in done.to_dict("records"))
+    if foreign and not force:
+        raise ResultsError(
+            f"--out {out}: summary.csv holds {foreign} rows this sweep does not run (another "
+            "sweep, --quick or not, an edited set or grid); this bench would drop them: pick "
+            "another --out, or pass --force to drop them"
+        )
+    return done, reusable(done, sweep, now)
 
 
 def reusable(done: pd.DataFrame, sweep: Sweep, now: dict[str, str] | None = None) -> pd.Series:
@@ -211,15 +274,44 @@ def _parallel(
     if scheduler:
         from .distributed import run_on_cluster
 
-        yield from run_on_cluster(tasks, execute, keep, made_by, scheduler)
+        yield from run_on_cluster(tasks, execute, failed_row, keep, made_by, scheduler)
     elif workers > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(execute, t, keep, made_by) for t in tasks]
+        # spawned, not forked: a worker holds no copy of the folder's lock, and it exits when
+        # this process dies (_exit_with_parent), so a killed bench leaves nothing behind
+        with ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
+            futures = {pool.submit(execute, t, keep, made_by): t for t in tasks}
             for f in as_completed(futures):
-                yield f.result()
+                try:
+                    yield f.result()
+                except BrokenProcessPool:  # a worker was killed (OOM) or crashed
+                    yield failed_row(futures[f], made_by, WORKER_DIED)
     else:
         for t in tasks:
             yield execute(t, keep, made_by)
+
+
+WORKER_DIED = (
+    "WorkerDied: a pool worker process died (killed, out of memory or crashed) before this run "
+    "finished; a new bench into this folder runs it again"
+)
+PARENT_POLL = 0.5  # [s] how often a pool worker checks that its bench is alive
+
+
+def _exit_with_parent(parent: int) -> None:
+    """A pool worker's initializer: a thread that ends the worker once `parent` is gone (its
+    parent pid changes when the bench is killed)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="exit-with-parent").start()
 
 
 def _ordered(df: pd.DataFrame, sweep: Sweep) -> pd.DataFrame:

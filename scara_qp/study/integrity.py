@@ -8,6 +8,7 @@ import fcntl
 import hashlib
 import io
 import os
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -25,7 +26,9 @@ class ResultsError(ScaraQPError):
 
 def check_owned(out: Path, force: bool) -> None:
     """Refuse a non-empty folder without bench's marker, unless force."""
-    if force or not out.is_dir() or (out / MARKER).is_file() or not any(out.iterdir()):
+    if force or not out.is_dir() or (out / MARKER).is_symlink() or not any(out.iterdir()):
+        return  # a symlinked marker: refused by _open_marker, whatever force says
+    if (out / MARKER).is_file():
         return
     raise ResultsError(
         f"--out {out}: a non-empty folder that scara-qp bench did not make (no {MARKER} in it); "
@@ -34,19 +37,48 @@ def check_owned(out: Path, force: bool) -> None:
     )
 
 
+def _open_marker(out: Path) -> int:
+    """A read-write descriptor of out's marker (created if missing, its text written), never
+    through a symlink and only a regular file: bench truncates and writes it."""
+    out.mkdir(parents=True, exist_ok=True)
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+    try:
+        fd = os.open(out / MARKER, flags, 0o666)
+    except OSError as e:  # ELOOP: a symlink
+        raise ResultsError(
+            f"--out {out}: {MARKER} is not a regular file ({e.strerror}: a symlink?); bench "
+            "writes that file: remove it or pick another --out"
+        ) from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise ResultsError(
+            f"--out {out}: {MARKER} is not a regular file; bench writes that file: remove it "
+            "or pick another --out"
+        )
+    return fd
+
+
+def _write_marker(fd: int) -> None:
+    if os.pread(fd, len(MARKER_TEXT) + 1, 0) != MARKER_TEXT:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, MARKER_TEXT, 0)
+
+
 def mark(out: Path) -> None:
     """Create out (if needed) with bench's marker in it."""
-    out.mkdir(parents=True, exist_ok=True)
-    if not (out / MARKER).is_file():
-        (out / MARKER).write_bytes(MARKER_TEXT)
+    fd = _open_marker(out)
+    try:
+        _write_marker(fd)
+    finally:
+        os.close(fd)
 
 
 @contextmanager
 def locked(out: Path) -> Iterator[None]:
     """Hold out's lock (an exclusive flock on its marker file, which it writes) while the body
-    runs; a second holder gets a ResultsError at once. The OS drops the lock if we die."""
-    out.mkdir(parents=True, exist_ok=True)
-    fd = os.open(out / MARKER, os.O_RDWR | os.O_CREAT, 0o666)
+    runs; a second holder gets a ResultsError at once. The OS drops the lock if we die; bench
+    forks no process that could inherit it (its pool workers are spawned)."""
+    fd = _open_marker(out)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -55,9 +87,7 @@ def locked(out: Path) -> Iterator[None]:
                 f"--out {out}: another scara-qp bench is writing into this folder (it holds the "
                 f"lock on {MARKER}); wait for it to finish or pick another --out"
             ) from None
-        if os.pread(fd, len(MARKER_TEXT) + 1, 0) != MARKER_TEXT:
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, MARKER_TEXT, 0)
+        _write_marker(fd)
         yield
     finally:
         os.close(fd)  # releases the lock
@@ -78,9 +108,11 @@ def _text(records: list[list[str]]) -> str:
 
 
 def sign_rows(text: str) -> str:
-    """CSV text with a last column DIGEST: a digest of each row's other fields."""
+    """CSV text with a last column DIGEST: a digest of each row's other fields and of the
+    header (so a renamed or swapped column breaks every row)."""
     records = _records(text)
-    return _text([records[0] + [DIGEST]] + [r + [_digest(r)] for r in records[1:]])
+    head = records[0]
+    return _text([head + [DIGEST]] + [r + [_digest(head + r)] for r in records[1:]])
 
 
 def verify_rows(text: str, path: Path) -> str:
@@ -100,8 +132,8 @@ def verify_rows(text: str, path: Path) -> str:
         line = reader.line_num
         if len(row) != len(header):
             problem = f"line {line} has {len(row)} fields, the header {len(header)}"
-        elif row[-1] != _digest(row[:-1]):
-            problem = f"line {line} does not match its {DIGEST}: cut or edited"
+        elif row[-1] != _digest(header[:-1] + row[:-1]):
+            problem = f"line {line} does not match its {DIGEST} and the header: cut or edited"
         elif row[-1] in seen:
             problem = f"line {line} repeats line {seen[row[-1]]}"
         else:

@@ -3,18 +3,20 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from ..core.errors import ScaraQPError
 from ..simulation.metrics import WARMUP_STEPS
 from ..simulation.outputs import atomic_write, load_trace
 from ..simulation.simulate import Trace
 from . import plots, population, population_plots
 from .report import comparison, latex_document, ranking
-from .sweep import Sweep, run_file, run_key
+from .sweep import Sweep, run_file, run_key, trace_file
 
 README_HEAD = """# Results
 
@@ -40,9 +42,11 @@ How to read these tables:
 
 
 def _trace_of(out: Path, row: pd.Series):
-    """The trace kept for a summary row, or None."""
-    path = run_file(out / "runs", run_key(row), ".npz")
-    return load_trace(path) if path.exists() else None
+    """The trace kept for a summary row, or None (none kept, or unreadable)."""
+    try:
+        return load_trace(trace_file(out / "runs", run_key(row)))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, ScaraQPError):
+        return None  # none kept, or cut or damaged: the figure goes without it
 
 
 def figures(

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -58,6 +59,12 @@ def run_file(folder: Path, key: str, suffix: str) -> Path:
     """A file-name-safe path for a run's key in folder."""
     name = "".join(c if c.isalnum() or c in "-_.=" else "_" for c in key)
     return folder / f"{name}{suffix}"
+
+
+def trace_file(folder: Path, key: str) -> Path:
+    """Where a run's trace is kept in folder: named by a digest of its key (a key can be longer
+    than any file name)."""
+    return folder / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.npz"
 
 
 def digest(scenario: Scenario) -> str:
@@ -134,10 +141,22 @@ _positive_int = _integer(1)
 MAX_REPEATS = 1000
 
 
-def _repeats(v: Any, src: str, field: str) -> int:
-    if _positive_int(v, src, field) > MAX_REPEATS:
-        raise ConfigError(src, field, f"must be an integer from 1 to {MAX_REPEATS}, got {v!r}")
-    return v
+MAX_POPULATION = 10_000  # scenarios in one population
+MAX_RUNS = 100_000  # runs in one sweep
+
+
+def _at_most(high: int):
+    """A check: an integer (never a bool) from 1 to high."""
+
+    def check(v: Any, src: str, field: str) -> int:
+        if _positive_int(v, src, field) > high:
+            raise ConfigError(src, field, f"must be an integer from 1 to {high}, got {v!r}")
+        return v
+
+    return check
+
+
+_repeats = _at_most(MAX_REPEATS)
 
 
 def _axes(v: Any, src: str, field: str) -> dict[str, list[Any]]:
@@ -161,7 +180,7 @@ def _robots_range(v: Any, src: str, field: str) -> list[int]:
 POPULATION = {
     "family": (s.choice("random"), "random"),
     "robots": (_robots_range, s.REQUIRED),
-    "count": (_positive_int, s.REQUIRED),
+    "count": (_at_most(MAX_POPULATION), s.REQUIRED),
     "first_seed": (_integer(0), 0),
 }
 TOP = {
@@ -314,6 +333,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
     tasks: dict[str, Task] = {}
     subsets: list[Subset] = []
     described: list[tuple[str, str]] = []
+    planned = 0  # runs the groups read so far expand to, at most (bounded before they load)
     for g, group_raw in enumerate(top["group"]):
         where = f"group[{g}]"
         group = s.table(group_raw, GROUP, src, where)
@@ -323,7 +343,6 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                     raise ConfigError(
                         src, f"{where}.{field}[{k}]", f"must be one of {', '.join(allowed)}"
                     )
-        specs = _specs(group, src, where)
         names, member, what = _scenarios(group, src, where)
         budget = group.get("budget")
         if quick and group.get("population") is not None:
@@ -334,6 +353,17 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
         described.append((group["label"], what))
         repeats = group.get("repeats") or top["repeats"]
         timed = group.get("timing_scenarios") or len(names)
+        planned += _expansion(group, len(names), repeats, timed)
+        if planned > MAX_RUNS:
+            raise ConfigError(
+                src,
+                where,
+                f"the sweep expands to {planned:,} runs or more by this group (scenarios x grid "
+                f"points x models x backend specs x option points x profiles, with repeats), "
+                f"over the limit of {MAX_RUNS:,}; shrink its population, grid or options, or "
+                "split the sweep",
+            )
+        specs = _specs(group, src, where)
         for overrides, model in itertools.product(_variants(group, src, where), group["models"]):
             loaded = []
             for k, name in enumerate(names):
@@ -376,10 +406,25 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                         if seen is not None and group["label"] not in seen.groups:
                             task = replace(task, groups=seen.groups + task.groups)
                         tasks[task.key] = task
+    if not tasks:
+        raise ConfigError(
+            src, "budget", "the groups' budgets leave no run in the sweep: raise them"
+        )
     return Sweep(
         top["name"], top["repeats"], top["quick_steps"], top["quick_population"], quick,
         tuple(tasks.values()), src, tuple(subsets), tuple(described),
     )  # fmt: skip
+
+
+def _expansion(group: dict[str, Any], names: int, repeats: int, timed: int) -> int:
+    """The most runs a group expands to (before budgets and merging), counted without
+    expanding it: per grid point, model, backend spec and profile, every scenario's accuracy
+    run and the timed scenarios' other repeats."""
+    backends = sum(len(available()) if b == "all" else 1 for b in group["backends"])
+    points = math.prod(len(v) for v in group["grid"].values())
+    options = math.prod(len(v) for v in group["options"].values())
+    per_point = names + (repeats - 1) * min(timed, names)
+    return points * len(group["models"]) * backends * options * len(group["profiles"]) * per_point
 
 
 def _works(loaded: list[Scenario], spec: str) -> list[float]:

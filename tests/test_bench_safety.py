@@ -19,6 +19,7 @@ import scara_qp
 import scara_qp.simulation.outputs as outputs
 import scara_qp.study.harness as harness
 from scara_qp.cli import main
+from scara_qp.model.scenario import load
 from scara_qp.study.harness import read_results, run_sweep
 from scara_qp.study.integrity import MARKER, ResultsError, locked, mark
 from scara_qp.study.sweep import read_sweep
@@ -262,8 +263,12 @@ def test_a_long_run_key_names_a_short_run_file(tmp_path: Path) -> None:
 def test_a_cut_trace_is_treated_as_missing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sweep, out = _sweep(tmp_path, TWO), tmp_path / "C"
+    short = tmp_path / "short.toml"  # figures show scenarios as written: no set
+    short.write_text(load("line-2", ["duration=0.1"]).to_toml())
+    text = TWO.replace('"line-2"', f'"{short}"').replace('set = ["duration=0.1"]', "")
+    sweep, out = _sweep(tmp_path, text), tmp_path / "C"
     assert cli(capsys, "bench", str(sweep), "--out", str(out), "--format", "png")[0] == 0
+    assert list((out / "figures").glob("*compare.png"))  # the traces are read
     runs = sorted((out / "runs").iterdir())
     runs[0].write_bytes(runs[0].read_bytes()[:100])  # cut: BadZipFile
     runs[1].write_bytes(b"\x93NUMPY\x01\x00v\x00{'descr': '|O', 'fortran_order': False}")

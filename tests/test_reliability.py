@@ -1365,7 +1365,7 @@ def test_outputs_are_checked_before_any_simulation(
 def test_run_writes_exactly_the_files_it_checks(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    from scara_qp.cli import RUN_FILES
+    from scara_qp.simulation.outputs import RUN_FILES
 
     assert cli(capsys, "run", "paper-encounter", "--out", str(tmp_path / "o"))[0] == 0
     assert sorted(listing(tmp_path / "o")) == sorted(RUN_FILES)

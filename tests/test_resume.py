@@ -10,6 +10,7 @@ and any with "time" in its name (none at present). Everything else is compared e
 from __future__ import annotations
 
 import errno
+import math
 import os
 import signal
 import subprocess
@@ -184,11 +185,12 @@ def _assert_same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
 
 def test_a_failed_write_mid_sweep_loses_no_finished_row(tmp_path: Path, monkeypatch) -> None:
     """The third write of summary.csv fails (a full disk): the file holds exactly what the
-    second wrote (rows are written after each finished row, or on large tables at most every
-    WRITE_SHARE of the time), still readable; a rerun completes it to the rows of an
+    second wrote (rows are written after each finished row while writes are quick, which the
+    test holds them to), still readable; a rerun completes it to the rows of an
     uninterrupted sweep."""
     sweep = read_sweep(str(_sweep(tmp_path, quick=50)), quick=True)
     out = tmp_path / "out"
+    monkeypatch.setattr(harness, "THROTTLE_FROM", math.inf)  # a loaded machine: still every row
     real, written = harness.atomic_write, []
 
     def flaky(path, data):

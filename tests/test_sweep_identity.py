@@ -13,6 +13,7 @@ from scara_qp.core.errors import ConfigError
 from scara_qp.model.scenario import load
 from scara_qp.study.environment import provenance
 from scara_qp.study.harness import read_results, reusable, run_sweep
+from scara_qp.study.integrity import ResultsError
 from scara_qp.study.sweep import population, read_sweep
 
 BASE = """\
@@ -65,10 +66,12 @@ def test_quick_rows_are_not_reused_by_a_full_run_nor_the_reverse(tmp_path: Path)
     assert quick["quick"].all() and (quick["steps"] == 40).all()
     full_sweep = read_sweep(path)
     assert not reusable(read_results(out / "summary.csv"), full_sweep).any()
-    full = run_sweep(full_sweep, out, keep_traces=False)
+    with pytest.raises(ResultsError, match="holds 1 rows this sweep does not run"):
+        run_sweep(full_sweep, out, keep_traces=False)  # it would drop the quick rows
+    full = run_sweep(full_sweep, out, keep_traces=False, force=True)
     assert full.attrs["reused"] == 0 and full.attrs["dropped"] == len(quick)
     assert not full["quick"].any() and (full["steps"] == 200).all() and len(full) == len(quick)
-    again = run_sweep(read_sweep(path, quick=True), out, keep_traces=False)
+    again = run_sweep(read_sweep(path, quick=True), out, keep_traces=False, force=True)
     assert again.attrs["reused"] == 0 and again["quick"].all()
     same = run_sweep(read_sweep(path, quick=True), out, keep_traces=False)
     assert same.attrs["reused"] == len(same) and same.attrs["dropped"] == 0
@@ -78,7 +81,7 @@ def test_an_edited_set_is_run_again(tmp_path: Path) -> None:
     path, out = _one(tmp_path), tmp_path / "out"
     run_sweep(read_sweep(path), out, keep_traces=False)
     Path(path).write_text(Path(path).read_text().replace('"duration=0.2"', '"duration=0.1"'))
-    df = run_sweep(read_sweep(path), out, keep_traces=False)
+    df = run_sweep(read_sweep(path), out, keep_traces=False, force=True)
     assert df.attrs["reused"] == 0 and (df["steps"] == 100).all()
 
 

@@ -429,8 +429,9 @@ def load(
     read_raw, src = read(spec)
     overrides = list(overrides or [])
     models = [] if model is None else [f'safety.model="{model}"']
+    raw = apply_overrides(read_raw, overrides + models)
     try:
-        scenario = validate(apply_overrides(read_raw, overrides + models), src)
+        scenario = validate(raw, src)
     except ConfigError as e:
         item = _override_of(e.field, overrides) or _culprit(read_raw, overrides, models, e, src)
         if item is None:

@@ -94,7 +94,9 @@ def _csv(header: str, columns: list[np.ndarray], formats: list[str]) -> str:
     return buf.getvalue()
 
 
-CSV_BYTES_PER_VALUE = 150  # [bytes] peak memory per value while a table's text is built
+# [bytes] peak memory per value while a table is made text: 50-60 measured by tracemalloc at
+# N = 2 and 6; a reported 849 MB peak RSS for 67 MB of arrays is about 100 at N = 3
+CSV_BYTES_PER_VALUE = 100
 
 
 def run_files_bytes(steps: int, robots: int) -> int:

@@ -160,7 +160,7 @@ quick_steps = 400
 label = "g"
 scenarios = ["line-3", "paper-encounter", "grid-4", "line-2"]
 backends = ["daqp", "osqp"]
-set = ["duration=2"]
+set = ["duration=1"]
 reference = false
 """
 

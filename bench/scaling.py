@@ -17,9 +17,8 @@ from collections.abc import Callable
 import numpy as np
 import pandas as pd
 
+from scara_qp import Builder, simulate
 from scara_qp.backends import make_backend
-from scara_qp.model.problem import Builder
-from scara_qp.simulation.simulate import simulate
 
 from .common import FAST, KIND, load, log_slope
 
@@ -45,6 +44,7 @@ COLUMNS = [
     "active_mean",
     "fallback_steps",
     "run_s",
+    "loop",
     "skipped",
 ]
 
@@ -74,6 +74,7 @@ def one_run(family: str, n: int, spec: str, steps: int, warmup: int) -> dict:
         "active_mean": float(tr.active.mean()),
         "fallback_steps": int((tr.fallback != 0).sum()),
         "run_s": run_s,
+        "loop": tr.loop,
         "skipped": "",
     }
 

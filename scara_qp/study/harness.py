@@ -45,7 +45,7 @@ from .sweep import KEY_FIELDS, Sweep, Task, digest, run_key, trace_file
 KEY_COLUMNS = ["group", *KEY_FIELDS]
 PROVENANCE = ["version", "commit", "code"]
 TEXT_COLUMNS = ["group", "scenario", "variant", "model", "backend", "profile", "digest", "error"]
-TEXT_COLUMNS += PROVENANCE + ["population"]
+TEXT_COLUMNS += PROVENANCE + ["population", "loop"]
 EMPTY_OK = ["group", "variant", "population", "error"]  # text columns where '' is a value
 WRITE_SHARE = 0.05  # summary.csv is rewritten after a row unless that would pass this share
 THROTTLE_FROM = 0.02  # [s] ... of the wall time, once one write takes longer than this
@@ -106,8 +106,8 @@ def execute(
             raise ScaraQPError(f"{task.scenario}: its content changed since the sweep was read")
         backend = task_backend(task)
         trace = simulate(sc, backend, reference=task.reference)
-        if keep_dir is not None and not task.population:  # population runs: rows suffice
-            save_trace(trace, trace_file(Path(keep_dir), task.key))
+        if keep_dir is not None and task.drawn:  # the figures' runs: their traces (compact)
+            save_trace(trace, trace_file(Path(keep_dir), task.key), timing=not task.accuracy)
     except Exception as e:  # noqa: BLE001 - recorded in the row
         return failed_row(task, made_by, f"{type(e).__name__}: {e}")
     m = summarize(trace)
@@ -125,6 +125,7 @@ def execute(
                 trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US
             ),
             "eps_applied": "eps" in backend.options,
+            "loop": trace.loop,  # compiled or python: the timings' meaning differs
         }
     )
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import re
 import subprocess
 import sys
@@ -339,3 +340,126 @@ def test_animate_writes_gif(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
         assert im.format == "GIF"
         assert im.n_frames > 1
         assert im.size[0] > 100 and im.size[1] > 100
+
+
+@pytest.mark.parametrize("spec", ["daqp", "rnn-converged:eps=1e-09,max_iter=100000,rho=10.0," * 2])
+def test_the_gif_title_fits_its_frame(spec: str) -> None:
+    """animate's title (scenario, model, backend spec) lies inside the 6 x 4 in frame."""
+    from matplotlib.figure import Figure
+
+    from scara_qp.study.animate import DPI, fit_title
+
+    fig = Figure(figsize=(6.0, 4.0), dpi=DPI, layout="constrained")
+    ax = fig.subplots()
+    fit_title(fig, ax, f"random-32:seed=123456 [capsules]\n{spec}")
+    fig.draw_without_rendering()
+    box = ax.title.get_window_extent()
+    assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1
+    assert ax.title.get_fontsize() >= 5.0
+
+
+def test_a_closed_stdout_exits_quietly() -> None:
+    """`scara-qp list | head -1`: the reader is gone before anything is written (the pipe's
+    read end closed first), so every write fails: no traceback, exit status 141."""
+    read, write = os.pipe()
+    os.close(read)
+    done = subprocess.run(
+        [sys.executable, "-m", "scara_qp.cli", "list"],
+        stdout=write, stderr=subprocess.PIPE, text=True, timeout=120,
+    )  # fmt: skip
+    os.close(write)
+    assert done.stderr == "" and done.returncode == 141
+
+
+def test_importing_configures_no_logging() -> None:
+    code = (
+        "import logging; before = (list(logging.root.handlers), logging.root.level)\n"
+        "import scara_qp, scara_qp.api, scara_qp.study.harness, scara_qp.study.plots\n"
+        "scara_qp.make_backend('daqp')\n"
+        "assert (list(logging.root.handlers), logging.root.level) == before\n"
+        "assert logging.getLogger('scara_qp').handlers == []\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
+QUIET_SWEEP = """
+name = "loud"
+repeats = 1
+[[group]]
+label = "g"
+scenarios = ["paper-free"]
+backends = ["daqp"]
+set = ["duration=0.02"]
+reference = false
+"""
+
+
+def test_quiet_and_verbose(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """Default: progress lines; -q: none (warnings only); -v: also the reuse details."""
+    sweep = tmp_path / "loud.toml"
+    sweep.write_text(QUIET_SWEEP)
+    out = str(tmp_path / "out")
+    rc, _, err = run_cli(capsys, "bench", str(sweep), "--out", out, "--quick", "--format", "png")
+    assert rc == 0 and "[1/1]\n" in err and "rows reused" not in err
+    rc, _, err = run_cli(capsys, "-q", "bench", str(sweep), "--out", out, "--quick", "--format",
+                         "png")  # fmt: skip
+    assert rc == 0 and err == ""
+    rc, _, err = run_cli(capsys, "-v", "bench", str(sweep), "--out", out, "--quick", "--format",
+                         "png")  # fmt: skip
+    assert rc == 0 and "scara-qp: 1 rows reused (from commits " in err
+
+
+LONG = "a" * 300  # over NAME_MAX (255 bytes) on every common file system
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", f"{LONG}.toml"],
+        ["run", "line-2", "--out", LONG],
+        ["bench", f"{LONG}.toml"],
+        ["bench", "--out", f"x/{LONG}"],
+        ["dump-qps", "line-2", "--out", f"{LONG}.npz"],
+        ["generate", "line-2", "--out", f"{LONG}.toml"],
+        ["animate", LONG, "--out", "a.gif"],
+    ],
+    ids=lambda a: " ".join(x[:8] for x in a),
+)
+def test_a_name_longer_than_the_file_system_allows_is_a_user_error(
+    argv: list[str], capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli(capsys, *argv)
+    assert rc == 2 and "longer than the file system allows" in err, err
+    assert len(err) < 300 and list(tmp_path.iterdir()) == []
+
+
+def test_a_bogus_mplbackend_does_not_matter(tmp_path: Path) -> None:
+    """Figures go to files: MPLBACKEND=bogus (matplotlib raises on import) changes nothing."""
+    env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"} | {"MPLBACKEND": "bogus"}
+    run = tmp_path / "run"
+    code = (
+        "import sys; from scara_qp.cli import main; "
+        f"sys.exit(main(['run', 'line-2', '--set', 'duration=0.05', '--out', {str(run)!r}]) or "
+        f"main(['animate', {str(run)!r}, '--out', {str(tmp_path / 'a.gif')!r}]))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0 and (tmp_path / "a.gif").stat().st_size > 0, proc.stderr
+
+
+@pytest.mark.parametrize("address", ["ucx://127.0.0.1:8786", "inproc://x", "udp://h:1"])
+def test_a_scheduler_protocol_dask_cannot_use_is_a_user_error(
+    address: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """ucx:// is registered in Dask but needs UCX-Py: it raised a TypeError from Dask."""
+    pytest.importorskip("distributed")
+    rc, _, err = run_cli(capsys, "bench", "--out", str(tmp_path / "o"), "--scheduler", address)
+    assert rc == 2 and "is not supported; use tcp, tls, ws, wss" in err, err
+
+
+@pytest.mark.parametrize("fps", ["0", "51", "100000000"])
+def test_animate_fps_is_bounded(fps: str, capsys: pytest.CaptureFixture[str], tmp_path) -> None:
+    """GIF delays are in 1/100 s: 1e8 frames/s wrote 0 ms frames (viewers play them slowly)."""
+    rc, _, err = run_cli(capsys, "animate", str(tmp_path), "--out", "a.gif", "--fps", fps)
+    assert rc == 2 and "from 1 to 50" in err, err

@@ -22,7 +22,9 @@ from scara_qp.study.report import (
     PAPER_COLUMNS,
     TIMING,
     Table,
+    combine,
     comparison,
+    fmt,
     latex_document,
     latex_escape,
     ranking,
@@ -281,3 +283,36 @@ def test_population_table_without_timed_runs_has_plain_dashes() -> None:
     assert population.name("100 random-N (N = 2..8, seeds 0..99)", "capsules", "high", "") == (
         "pop-random100-capsules-high"
     )
+
+
+def test_one_backend_has_no_bold_cell() -> None:
+    """Bold marks the one better value of a column; with one backend there is nothing to be
+    better than (every cell was bold)."""
+    one = runs()[lambda d: d["backend"] == "good"]
+    assert [t.bold for t in comparison(one)] == [set()]
+    assert ranking(one, "default").bold == set()
+
+
+def test_a_backend_that_never_ran_a_step_has_no_time_and_no_bold() -> None:
+    """Every run of `bad` raised (no step, no metric): ranked alone it has no time (it was
+    given 10 x a made-up 1 us, relative time 1, in bold); beside `good` it gets 10 x good's."""
+    df = runs()
+    bad = df["backend"] == "bad"
+    df.loc[bad, list(BETTER)] = float("nan")
+    df.loc[bad, "error"] = "BackendError: rnn: k0 dt = 1e+06 would take ..."
+    alone = ranking(df[bad], "default")
+    assert alone.rows == [["bad", "0.0%", DASH, DASH, DASH, DASH]] and alone.bold == set()
+    both = {r[0]: r for r in ranking(df, "default").rows}
+    assert both["bad"][2] == fmt(10 * BETTER["solve_us_sgm"][0])
+
+
+def test_timing_columns_are_the_median_over_timing_repeats_accuracy_from_repeat_0() -> None:
+    """good's timing repeats take 1, 2 and 9 us (median 2, mean 4); its accuracy run (repeat
+    0) has tracking 1 mm while a timing repeat says 5 mm: the table shows 2 us and 1 mm."""
+    df = runs()
+    good = df[(df["backend"] == "good") & (df["repeat"] == 1)]
+    timed = [good.assign(repeat=r, solve_us_median=v, tracking_rms=5e-3) for r, v in
+             ((1, 1.0), (2, 2.0), (3, 9.0))]  # fmt: skip
+    df = pd.concat([df[~df.index.isin(good.index)], *timed], ignore_index=True)
+    line = combine(df).set_index("backend").loc["good"]
+    assert line["solve_us_median"] == 2.0 and line["tracking_rms"] == BETTER["tracking_rms"][0]

@@ -167,3 +167,59 @@ def test_an_unsafe_run_is_no_success_in_the_ranking() -> None:
     rows.loc[bad, "guarded_violation_depth"] = 2 * SAFETY_TOL
     table = {r[0]: r for r in ranking(rows, "default").rows}
     assert table["daqp"][1] == "100.0%" and table["osqp"][1] == "50.0%"
+
+
+def test_zero_failure_bound_counts_runs_not_timing_repeats() -> None:
+    """B, safe on its 4 runs, gets 2 timing repeats of each: still 4 runs, so its bound is the
+    rule of three for n = 4 (over its 12 rows it would claim a bound three times tighter)."""
+    rows = _rows()
+    b = rows[rows["backend"] == "B"]
+    timed = [b.assign(repeat=r, timing_valid=True, solve_us_median=10.0) for r in (1, 2)]
+    stat = statistics(per_run(pd.concat([rows, *timed], ignore_index=True))).set_index("backend")
+    assert stat.loc["B", "runs"] == 4 and stat.loc["B", "timed"] == 8
+    assert stat.loc["B", "unsafe_bound"] == pytest.approx(stats.rule_of_three(4))
+
+
+def test_a_step_succeeds_only_solved_within_tolerance_and_without_fallback() -> None:
+    """step_success clause by clause, one step each: said solved (or tracking), primal and dual
+    residuals at most tol (no duals reported: judged without them), no fallback applied."""
+    from types import SimpleNamespace
+
+    from scara_qp.study.harness import step_success
+
+    steps = [  # status, primal, dual, fallback, success
+        ("solved", 1e-9, 1e-9, 0, True),
+        ("solved", 1e-9, np.nan, 0, True),  # a backend without duals
+        ("tracking", 1e-9, 1e-9, 0, True),
+        ("inaccurate", 1e-9, 1e-9, 0, False),
+        ("solved", 2e-6, 1e-9, 0, False),
+        ("solved", np.nan, 1e-9, 0, False),
+        ("solved", 1e-6, 1e-6, 0, True),  # at the tolerance
+        ("solved", 1e-9, 2e-6, 0, False),
+        ("solved", 1e-9, 1e-9, 1, False),  # the simulator replaced the answer
+    ]
+    status, primal, dual, fb, want = zip(*steps, strict=True)
+    trace = SimpleNamespace(
+        status=np.array(status, dtype=object), primal=np.array(primal), dual=np.array(dual),
+        fallback=np.array(fb),
+    )  # fmt: skip
+    assert step_success(trace, 1e-6).tolist() == list(want)
+
+
+def test_with_no_shared_instance_the_backend_with_fewest_is_left_out() -> None:
+    """daqp ran x, y, z, osqp x, y and clarabel z only: no instance all three ran, so clarabel
+    (fewest) is left out and daqp and osqp are ranked on x and y."""
+    rows = _ranking_rows()
+    rows = rows[rows["backend"] != "rnn:k0=1000.0"]
+    extra = rows[(rows["backend"] == "daqp") & (rows["scenario"] == "z")]
+    rows = pd.concat([rows, extra.assign(backend="clarabel")], ignore_index=True)
+    ranked, common, left = contestants(rows)
+    assert ranked == ["daqp", "osqp"] and left == ["clarabel"] and len(common) == 2
+
+
+def test_a_timing_repeat_that_failed_is_not_timed() -> None:
+    """A's second timing repeat raised: it has no times, so A still has 2 timed runs."""
+    rows = _rows()
+    failed = rows[rows["timing_valid"]].iloc[:1].assign(repeat=2, error="MemoryError: x")
+    stat = statistics(per_run(pd.concat([rows, failed], ignore_index=True)))
+    assert stat.set_index("backend").loc["A", "timed"] == 2

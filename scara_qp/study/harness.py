@@ -2,16 +2,17 @@
 
 summary.csv has one row per Task (its key: scenario, variant, model, backend spec, profile,
 repeat, duration, quick, reference, scenario digest) with every metric and what made it
-(package version, commit, source digest, taken once per sweep). It is rewritten atomically
+(package version, commit, source digest, environment digest, taken once per sweep) and the
+solver that gave its reference solves. It is rewritten atomically
 after each finished row (once a write takes over THROTTLE_FROM: after the first row that comes
 WRITE_SHARE's interval after the last write, and on Ctrl-C), and the progress line announces
 a row only once it is on disk, so an interrupted sweep resumes where it stopped and loses no
-row it announced. A row is reused only when its key is one of the sweep's, version, commit
-and sources are today's and it did not fail; its group and population labels are today's.
-A row of the sweep's keys that is not reused (other code, or failed) stays in the file until
-its new run replaces it. A row whose key is not the sweep's would be dropped: run_sweep
-refuses unless force. A file that does not parse as this table, or whose row digests
-(integrity.sign_rows) do not match, is reported, never appended to.
+row it announced. A row is reused only when its key is one of the sweep's, version, sources
+and environment are today's (the commit is recorded, not compared) and it did not fail; its
+group and population labels are today's. A row of the sweep's keys that is not reused (other
+code, or failed) stays in the file until its new run replaces it. A row whose key is not the
+sweep's would be dropped: run_sweep refuses unless force. A file that does not parse as this
+table, or whose row digests (integrity.sign_rows) do not match, is reported, never appended to.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import numpy as np
 import pandas as pd
 
 from ..backends import PROFILES, make_backend
+from ..backends.reference import describe
 from ..core.errors import ScaraQPError
 from ..model.scenario import load
 from ..simulation.metrics import summarize
@@ -43,10 +45,11 @@ from .integrity import ResultsError, mark, sign_rows, verify_rows
 from .sweep import KEY_FIELDS, Sweep, Task, digest, run_key, trace_file
 
 KEY_COLUMNS = ["group", *KEY_FIELDS]
-PROVENANCE = ["version", "commit", "code"]
+PROVENANCE = ["version", "commit", "code", "environment"]  # what made a row (provenance())
+REUSED_ON = ["version", "code", "environment"]  # a row stands where these are today's: not commit
 TEXT_COLUMNS = ["group", "scenario", "variant", "model", "backend", "profile", "digest", "error"]
-TEXT_COLUMNS += PROVENANCE + ["population", "loop"]
-EMPTY_OK = ["group", "variant", "population", "error"]  # text columns where '' is a value
+TEXT_COLUMNS += PROVENANCE + ["population", "loop", "reference_solver"]
+EMPTY_OK = ["group", "variant", "population", "error", "reference_solver"]  # '' is a value
 WRITE_SHARE = 0.05  # summary.csv is rewritten after a row unless that would pass this share
 THROTTLE_FROM = 0.02  # [s] ... of the wall time, once one write takes longer than this
 SHIFT_US = 10.0  # shift of the shifted geometric mean of solve times [us] (as qpbenchmark)
@@ -125,6 +128,7 @@ def execute(
                 trace.solve_ns[int(m["warmup_steps"]) :] / 1e3, SHIFT_US
             ),
             "eps_applied": "eps" in backend.options,
+            "reference_solver": describe(trace.reference_by),
             "loop": trace.loop,  # compiled or python: the timings' meaning differs
         }
     )
@@ -230,7 +234,9 @@ def run_sweep(
     df = _canonical(_ordered(pd.DataFrame(rows, columns=None if rows else done.columns), sweep))
     df.attrs["reused"] = len(finished)
     df.attrs["reused_from"] = sorted(set(done[reuse]["commit"].astype(str)))
-    df.attrs["dropped"] = len(done) - len(finished)
+    rerun = [r["error"] != "" and run_key(r) in tasks for r in done[~reuse].to_dict("records")]
+    df.attrs["rerun"] = sum(rerun)  # failed rows of this sweep's runs: run again, not dropped
+    df.attrs["dropped"] = int((~reuse).sum()) - sum(rerun)
     return df
 
 
@@ -254,12 +260,13 @@ def earlier_rows(
 
 def reusable(done: pd.DataFrame, sweep: Sweep, now: dict[str, str] | None = None) -> pd.Series:
     """(rows,) bool: rows of an earlier sweep that may stand in this one: their key is one of
-    the sweep's tasks, package version, commit and sources are those of `now` (default: the
-    code running now), and the run did not fail (a failed run is run again)."""
+    the sweep's tasks, package version, sources and environment (REUSED_ON) are those of `now`
+    (default: the code running now; the commit is not compared, so a commit that changes no
+    code keeps every row), and the run did not fail (a failed run is run again)."""
     keys = {t.key for t in sweep.tasks}
     now = now or provenance()
     same = done["error"].astype(str) == ""
-    for c in PROVENANCE:  # a table without them (an older version's) is reused nowhere
+    for c in REUSED_ON:  # a table without them (an older version's) is reused nowhere
         same &= done[c].astype(str) == now[c] if c in done else False
     known = [run_key(r) in keys for _, r in done.iterrows()]
     return same & pd.Series(known, index=done.index, dtype=bool)
@@ -336,7 +343,9 @@ def _write(df: pd.DataFrame, path: Path) -> float:
     is on disk), then WRITE_SHARE of the wall time at most goes to rewriting it (what a kill
     then loses is the rows of that interval, which a resume runs again)."""
     start = time.monotonic()
-    atomic_write(path, sign_rows(_canonical(df).to_csv(index=False, float_format="%.10g")))
+    table = _canonical(df)
+    table = table.assign(duration=[repr(float(v)) for v in table["duration"]])  # a key: exact
+    atomic_write(path, sign_rows(table.to_csv(index=False, float_format="%.10g")))
     now = time.monotonic()
     spent = now - start
     return now + spent / WRITE_SHARE if spent > THROTTLE_FROM else now

@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -21,9 +20,10 @@ from typing import Any
 
 from ..backends import PROFILES, available, make_backend
 from ..core.errors import ConfigError, ScaraQPError
+from ..model import families
 from ..model import schema as s
-from ..model.generate import RANDOM_N
-from ..model.scenario import MODELS, Scenario, load, parse_override, read_text
+from ..model.families import canonical
+from ..model.scenario import MODELS, Scenario, load, parse_override, parse_toml, read_text
 
 KEY_FIELDS = (
     "scenario",
@@ -68,8 +68,8 @@ def trace_file(folder: Path, key: str) -> Path:
 
 
 def digest(scenario: Scenario) -> str:
-    """12 hex digits of the SHA-256 of the scenario's TOML (every field, defaults filled)."""
-    return hashlib.sha256(scenario.to_toml().encode()).hexdigest()[:12]
+    """The scenario's digest (Scenario.digest), as run keys hold it."""
+    return scenario.digest
 
 
 @dataclass(frozen=True)
@@ -180,17 +180,25 @@ def _axes(v: Any, src: str, field: str) -> dict[str, list[Any]]:
     return dict(v)
 
 
-def _robots_range(v: Any, src: str, field: str) -> list[int]:
-    lo, hi = RANDOM_N
-    ok = isinstance(v, list) and len(v) == 2 and all(isinstance(x, int) for x in v)
-    if not ok or not lo <= v[0] <= v[1] <= hi:
-        raise ConfigError(src, field, f"must be [min, max] robots with {lo} <= min <= max <= {hi}")
+def _family(v: Any, src: str, field: str) -> str:
+    """The name of a registered family that draws populations (Family.robots set), plugins'
+    included."""
+    drawable = [name for name, f in families.registered().items() if f.robots is not None]
+    if v not in drawable:
+        raise ConfigError(src, field, f"must be one of {', '.join(drawable)}, got {v!r}")
+    return v
+
+
+def _robots_pair(v: Any, src: str, field: str) -> list[int]:
+    ok = isinstance(v, list) and len(v) == 2 and all(type(x) is int for x in v)
+    if not ok or v[0] > v[1]:
+        raise ConfigError(src, field, f"must be [min, max] robots with min <= max, got {v!r}")
     return v
 
 
 POPULATION = {
-    "family": (s.choice("random"), "random"),
-    "robots": (_robots_range, s.REQUIRED),
+    "family": (_family, "random"),
+    "robots": (_robots_pair, s.REQUIRED),
     "count": (_at_most(MAX_POPULATION), s.REQUIRED),
     "first_seed": (_integer(0), 0),
 }
@@ -205,7 +213,7 @@ GROUP = {
     "label": (s.text, s.REQUIRED),
     "scenarios": (_strings, None),
     "population": (lambda v, src, f: v, None),
-    "models": (_strings, ["points"]),
+    "models": (_strings, None),  # None: each scenario's own safety.model
     "backends": (_strings, ["all"]),
     "options": (_axes, {}),
     "profiles": (_strings, ["default"]),
@@ -219,11 +227,12 @@ GROUP = {
 
 
 def population(spec: Mapping[str, Any]) -> list[str]:
-    """The scenario names of a population table: scenario k is random-N:seed=S with
+    """The scenario names of a population table: scenario k is FAMILY-N:seed=S with
     S = first_seed + k and N cycling through the robot-count range (N = lo + k mod (hi-lo+1))."""
+    family = families.registered()[spec.get("family", "random")]
     lo, hi = spec["robots"]
     first = spec["first_seed"]
-    return [f"random-{lo + k % (hi - lo + 1)}:seed={first + k}" for k in range(spec["count"])]
+    return [family.member(lo + k % (hi - lo + 1), first + k) for k in range(spec["count"])]
 
 
 @dataclass(frozen=True)
@@ -309,14 +318,20 @@ def _variants(group: dict[str, Any], src: str, where: str) -> list[list[str]]:
 def _scenarios(group: dict[str, Any], src: str, where: str) -> tuple[list[str], list[str], str]:
     """The group's scenario names, the population each is drawn from ('' for named ones), and
     a description of them all."""
-    names = list(group.get("scenarios") or [])
+    names = [canonical(name) for name in group.get("scenarios") or []]  # one spelling
     member = [""] * len(names)
     what = ", ".join(names)
     if group.get("population") is not None:
         pop = s.table(group.get("population"), POPULATION, src, f"{where}.population")
-        lo, hi = pop["robots"]
+        (lo, hi), (low, high) = pop["robots"], families.registered()[pop["family"]].robots
+        if not low <= lo <= hi <= high:
+            raise ConfigError(
+                src,
+                f"{where}.population.robots",
+                f"must be [min, max] robots with {low} <= min <= max <= {high} ({pop['family']})",
+            )
         seeds = f"{pop['first_seed']}..{pop['first_seed'] + pop['count'] - 1}"
-        label = f"{pop['count']} random-N (N = {lo}..{hi}, seeds {seeds})"
+        label = f"{pop['count']} {pop['family']}-N (N = {lo}..{hi}, seeds {seeds})"
         drawn = population(pop)
         names += drawn
         member += [label] * len(drawn)
@@ -334,11 +349,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
     anything runs."""
     src = path or default_path()
     text = read_text(Path(src), "sweep")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(src, "", f"TOML syntax error: {e}") from None
-    top = s.table(raw, TOP, src, "")
+    top = s.table(parse_toml(text, src), TOP, src, "")
     if not isinstance(top["group"], list) or not top["group"]:
         raise ConfigError(src, "group", "must be a non-empty array of tables [[group]]")
     tasks: dict[str, Task] = {}
@@ -349,7 +360,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
         where = f"group[{g}]"
         group = s.table(group_raw, GROUP, src, where)
         for field, allowed in (("models", MODELS), ("profiles", tuple(PROFILES))):
-            for k, item in enumerate(group[field]):
+            for k, item in enumerate(group.get(field) or ()):
                 if item not in allowed:
                     raise ConfigError(
                         src, f"{where}.{field}[{k}]", f"must be one of {', '.join(allowed)}"
@@ -375,7 +386,8 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                 "split the sweep",
             )
         specs = _specs(group, src, where)
-        for overrides, model in itertools.product(_variants(group, src, where), group["models"]):
+        models = group.get("models") or [None]
+        for overrides, model in itertools.product(_variants(group, src, where), models):
             loaded = []
             for k, name in enumerate(names):
                 try:
@@ -397,7 +409,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                             group["label"],
                             spec,
                             variant,
-                            model,
+                            model or ",".join(dict.fromkeys(sc.model for sc in loaded)),
                             runs,
                             len(loaded),
                             work,
@@ -409,7 +421,7 @@ def read_sweep(path: str | None = None, *, quick: bool = False) -> Sweep:
                         if rep > 0 and k >= timed:
                             continue
                         task = Task(
-                            (group["label"],), name, variant, model, spec, prof, rep,
+                            (group["label"],), name, variant, sc.model, spec, prof, rep,
                             tuple(overrides), sc.duration, sc.n_steps, quick,
                             group["reference"] and rep == 0, digest(sc), member[k],
                         )  # fmt: skip
@@ -435,7 +447,8 @@ def _expansion(group: dict[str, Any], names: int, repeats: int, timed: int) -> i
     points = math.prod(len(v) for v in group["grid"].values())
     options = math.prod(len(v) for v in group["options"].values())
     per_point = names + (repeats - 1) * min(timed, names)
-    return points * len(group["models"]) * backends * options * len(group["profiles"]) * per_point
+    models = len(group.get("models") or [None])
+    return points * models * backends * options * len(group["profiles"]) * per_point
 
 
 def _works(loaded: list[Scenario], spec: str) -> list[float]:

@@ -6,6 +6,7 @@ promises (a row it announces is on disk)."""
 from __future__ import annotations
 
 import errno
+import math
 import os
 import signal
 import subprocess
@@ -103,12 +104,13 @@ def test_a_bench_that_would_drop_other_rows_refuses_without_force(
 def test_rows_of_older_code_stay_until_their_new_run_is_written(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A new commit runs every row again; a bench that dies half-way (a full disk on its third
+    """New code runs every row again; a bench that dies half-way (a full disk on its third
     write) leaves the rows it did not replace yet as they were."""
     sweep, out = read_sweep(str(_sweep(tmp_path, TWO))), tmp_path / "R"
     first = run_sweep(sweep, out, keep_traces=False)
-    other = harness.provenance() | {"commit": "a-newer-commit"}
+    other = harness.provenance() | {"code": "newer-code"}
     monkeypatch.setattr(harness, "provenance", lambda: other)
+    monkeypatch.setattr(harness, "THROTTLE_FROM", math.inf)  # every row written, loaded or not
     real, writes = harness.atomic_write, []
 
     def flaky(path, data):
@@ -123,7 +125,7 @@ def test_rows_of_older_code_stay_until_their_new_run_is_written(
         run_sweep(sweep, out, keep_traces=False)
     stored = read_results(out / "summary.csv")
     assert len(stored) == len(first) == 4
-    assert list(stored["commit"].value_counts()[["a-newer-commit", first["commit"][0]]]) == [2, 2]
+    assert list(stored["code"].value_counts()[["newer-code", first["code"][0]]]) == [2, 2]
 
 
 # ---------------------------------------------------------------------------------------------

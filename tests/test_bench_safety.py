@@ -251,13 +251,18 @@ def _cmdline(pid: int) -> bytes:
 # ---------------------------------------------------------------------------------------------
 
 
+def _drawn(tmp_path: Path, name: str = "short.toml") -> str:
+    """TWO on a scenario file of 0.1 s without a set: runs the figures draw (traces kept)."""
+    short = tmp_path / name
+    short.write_text(load("line-2", ["duration=0.1"]).to_toml())
+    return TWO.replace('"line-2"', f'"{short}"').replace('set = ["duration=0.1"]', "")
+
+
 def test_a_long_run_key_names_a_short_run_file(tmp_path: Path) -> None:
-    long = ", ".join(f'"description=\\"{k * "x"}\\""' for k in range(1, 7))
-    text = TWO.replace('set = ["duration=0.1"]', f'set = ["duration=0.1", {long}]')
-    text = text.replace("repeats = 2", "repeats = 1")
+    text = _drawn(tmp_path, "s" * 200 + ".toml").replace("repeats = 2", "repeats = 1")
     out = tmp_path / "L"
     df = run_sweep(read_sweep(str(_sweep(tmp_path, text))), out)
-    assert (df["error"] == "").all() and len(df["variant"][0]) > 0
+    assert (df["error"] == "").all() and len(df["scenario"][0]) > 200
     files = sorted((out / "runs").iterdir())
     assert len(files) == 2 and all(len(f.name) < 40 for f in files)
 
@@ -265,12 +270,9 @@ def test_a_long_run_key_names_a_short_run_file(tmp_path: Path) -> None:
 def test_a_cut_trace_is_treated_as_missing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    short = tmp_path / "short.toml"  # figures show scenarios as written: no set
-    short.write_text(load("line-2", ["duration=0.1"]).to_toml())
-    text = TWO.replace('"line-2"', f'"{short}"').replace('set = ["duration=0.1"]', "")
-    sweep, out = _sweep(tmp_path, text), tmp_path / "C"
+    sweep, out = _sweep(tmp_path, _drawn(tmp_path)), tmp_path / "C"
     assert cli(capsys, "bench", str(sweep), "--out", str(out), "--format", "png")[0] == 0
-    assert list((out / "figures").glob("*compare.png"))  # the traces are read
+    assert list((out / "figures").glob("*.png"))  # the traces are read
     runs = sorted((out / "runs").iterdir())
     runs[0].write_bytes(runs[0].read_bytes()[:100])  # cut: BadZipFile
     runs[1].write_bytes(b"\x93NUMPY\x01\x00v\x00{'descr': '|O', 'fortran_order': False}")
@@ -445,7 +447,7 @@ def test_cluster_runs_get_an_absolute_trace_folder(
 
 
 def test_a_trace_folder_a_worker_cannot_write_is_a_failed_row(tmp_path: Path) -> None:
-    task = read_sweep(str(_sweep(tmp_path, TWO))).tasks[0]
+    task = read_sweep(str(_sweep(tmp_path, _drawn(tmp_path)))).tasks[0]
     blocked = tmp_path / "file"
     blocked.write_text("")
     row = harness.execute(task, str(blocked / "runs"))

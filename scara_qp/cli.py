@@ -206,11 +206,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     workers = args.workers if args.scheduler else bounded_workers(args.workers, accuracy_runs)
     with locked(out):
         todo = len(sweep.tasks) - int(earlier_rows(sweep, out, args.force)[1].sum())
-        print(
-            f"scara-qp: sweep {sweep.name}: {len(sweep.tasks)} runs, {todo} to run",
-            file=sys.stderr,
-            flush=True,
-        )
+        log.info(f"sweep {sweep.name}: {len(sweep.tasks)} runs, {todo} to run")
         bar, close = _sweep_progress(len(sweep.tasks), sweep.name)
         df = run_sweep(
             sweep, out, workers=workers, scheduler=args.scheduler, progress=bar, force=args.force

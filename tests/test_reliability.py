@@ -1287,7 +1287,7 @@ def test_rnn_gain_that_would_hang_is_refused_before_the_first_step(
 ) -> None:
     argv = ["run", "paper-encounter", "--set", "dt=0.01", "--set", "duration=0.05"]
     rc, out, err = cli(capsys, *argv, "--backend", "rnn:k0=1e9", "--out", str(tmp_path / "o"))
-    assert_user_error(rc, err, "rnn: k0 dt = 1e+07", "at most 1e+06")
+    assert_user_error(rc, err, "rnn: k0 dt max(1, rho) = 1e+07", "at most 1e+06")
     assert out == "" and listing(tmp_path) == {}
 
 
@@ -1365,7 +1365,7 @@ def test_outputs_are_checked_before_any_simulation(
 def test_run_writes_exactly_the_files_it_checks(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    from scara_qp.cli import RUN_FILES
+    from scara_qp.simulation.outputs import RUN_FILES
 
     assert cli(capsys, "run", "paper-encounter", "--out", str(tmp_path / "o"))[0] == 0
     assert sorted(listing(tmp_path / "o")) == sorted(RUN_FILES)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from ..simulation.simulate import Trace
 from . import plots, population, population_plots
 from .harness import read_results
 from .report import Table, comparison, latex_document, ranking, unique_names
-from .sweep import Sweep, drawn, run_file, run_key
+from .sweep import Sweep, drawn, run_key, trace_file
 
 TRACE_BUDGET_MB = 25.0  # [MB] the traces make bench keeps of the default sweep (runs/)
 
@@ -65,9 +66,11 @@ def figure_path(folder: Path, *parts: str) -> Path:
 
 
 def _trace_of(out: Path, row: pd.Series):
-    """The trace kept for a summary row, or None."""
-    path = run_file(out / "runs", run_key(row), ".npz")
-    return load_trace(path) if path.exists() else None
+    """The trace kept for a summary row, or None (none kept, or unreadable)."""
+    try:
+        return load_trace(trace_file(out / "runs", run_key(row)))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, ScaraQPError):
+        return None  # none kept, or cut or damaged: the figure goes without it
 
 
 def figures(

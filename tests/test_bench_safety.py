@@ -365,6 +365,24 @@ def test_a_full_disk_is_a_clear_error_and_run_out_keeps_the_old_set(
 
 
 # ---------------------------------------------------------------------------------------------
+# L1: the header is covered by the row digests
+# ---------------------------------------------------------------------------------------------
+
+
+def test_swapped_column_names_are_refused(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    run_sweep(read_sweep(str(_sweep(tmp_path, TWO))), out, keep_traces=False)
+    path = out / "summary.csv"
+    header, rest = path.read_text().split("\n", 1)
+    names = header.split(",")
+    a, b = names.index("tracking_rms"), names.index("tracking_max")
+    names[a], names[b] = names[b], names[a]
+    path.write_text(",".join(names) + "\n" + rest)
+    with pytest.raises(ResultsError, match="header"):
+        read_results(path)
+
+
+# ---------------------------------------------------------------------------------------------
 # The progress line announces only rows on disk; Ctrl-C writes the rows it holds (L3)
 # ---------------------------------------------------------------------------------------------
 

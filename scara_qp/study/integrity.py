@@ -108,9 +108,11 @@ def _text(records: list[list[str]]) -> str:
 
 
 def sign_rows(text: str) -> str:
-    """CSV text with a last column DIGEST: a digest of each row's other fields."""
+    """CSV text with a last column DIGEST: a digest of each row's other fields and of the
+    header (so a renamed or swapped column breaks every row)."""
     records = _records(text)
-    return _text([records[0] + [DIGEST]] + [r + [_digest(r)] for r in records[1:]])
+    head = records[0]
+    return _text([head + [DIGEST]] + [r + [_digest(head + r)] for r in records[1:]])
 
 
 def verify_rows(text: str, path: Path) -> str:
@@ -130,8 +132,8 @@ def verify_rows(text: str, path: Path) -> str:
         line = reader.line_num
         if len(row) != len(header):
             problem = f"line {line} has {len(row)} fields, the header {len(header)}"
-        elif row[-1] != _digest(row[:-1]):
-            problem = f"line {line} does not match its {DIGEST}: cut or edited"
+        elif row[-1] != _digest(header[:-1] + row[:-1]):
+            problem = f"line {line} does not match its {DIGEST} and the header: cut or edited"
         elif row[-1] in seen:
             problem = f"line {line} repeats line {seen[row[-1]]}"
         else:

@@ -67,8 +67,8 @@ def registered() -> dict[str, Family]:
 def resolve(spec: str) -> dict[str, Any] | None:
     """The raw table of the generated scenario a name stands for (a fresh copy), None if no
     family matches. Each name is generated once per process (a name gives the same scenario
-    every time): a sweep reads every scenario before its worker processes fork, so they inherit
-    them instead of generating each again for every run."""
+    every time), so a sweep's process and each of its pool workers generate a scenario at most
+    once, not once a run."""
     raw = _built(spec)
     return None if raw is None else copy.deepcopy(raw)
 

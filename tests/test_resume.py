@@ -262,7 +262,11 @@ def test_sigkill_mid_sweep_then_resume_gives_the_uninterrupted_rows(tmp_path: Pa
 
     # 3. an uninterrupted sweep into another folder: the same rows, the same values
     clean = tmp_path / "clean"
-    run_sweep(read_sweep(str(sweep), quick=True), clean, keep_traces=False)
+    # in a fresh process, as the killed one ran: inside this test session an earlier test's
+    # leftovers have moved DAQP's optimality error by an ulp (4.7e-16 against 1.0e-15)
+    proc = _bench(sweep, clean)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
     _assert_same_rows(_table(out / "summary.csv"), _table(clean / "summary.csv"))
     assert len(after) == TOTAL and set(after["error"].fillna("").astype(str)) == {""}
 

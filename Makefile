@@ -12,8 +12,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[all-solvers,dev,qpbenchmark,cluster]'
 	touch $(STAMP)
 
+# Two test processes (pytest-xdist): the suite takes about half as long on a 2-core machine.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2
 
 # results/ is made anew: every number in it comes from this commit (scara-qp bench alone resumes).
 # Each phase's end goes to $(TIMES) (Unix seconds, name); bench.timing writes how long it took.

@@ -8,7 +8,8 @@
    all in the compiled loop, at N = 64 and 128 (grid-N);
 3. the grid-N growth with and without groups, N = 16 .. 128: log-log slopes of the step and of
    DAQP's own time.
-Times are medians after WARMUP steps, pooled over the rounds; the budgets are the issue's.
+Times are medians after WARMUP steps, pooled over the rounds; each budget is a ratio limit,
+stated beside its measurement.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def loop_study(rounds: int = ROUNDS) -> dict:
 
 
 def budgets(res: dict) -> list[dict]:
-    """The issue's targets as budgets: each with its measured value and whether it is met."""
+    """The budgets: each ratio limit with its measured value and whether it is met."""
     loop, group = res["compiled_vs_python"], res["grouped_vs_whole"]
     rows = [
         ("compiled_speedup_n3", "N = 3 step, Python loop / compiled loop", loop[3]["speedup"],

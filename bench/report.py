@@ -135,7 +135,7 @@ def step_report(s: dict, checks: dict) -> list[str]:
         "",
         f"Builder budget (N = 3) >= 10x: **{met(checks[c_build])}**.",
         "",
-        f"Budget: step within 4x of DAQP's own solve time of that QP (the issue's anchor is "
+        f"Budget: step within 4x of DAQP's own solve time of that QP (the anchor is "
         f"DAQP's API at about 6 us on the {stretch['rows']}-row QP): one daqp.solve call on the "
         f"full {stretch['rows']}-row QP, cold, takes {stretch['daqp_api_us_full_cold']:.2f} us "
         f"wall here (step / that = {stretch['ratio_step_over_api_full_cold']:.1f}x): "
@@ -521,7 +521,7 @@ def loop_report(r: dict, checks: dict) -> list[str]:
         f"{sl['grouped_step']:.2f} grouped; DAQP's own time {sl['whole_own']:.2f} whole, "
         f"{sl['grouped_own']:.2f} grouped.",
         "",
-        "Budgets (the issue's targets), each against its measurement:",
+        "Budgets (ratio limits), each against its measurement:",
         "",
         "| budget | limit | measured | |",
         "|---|---|---|---|",

@@ -262,7 +262,7 @@ def builder_study(ref, rounds: int) -> dict:
 
 
 def stretch_study(ref, step_us: float, own_us: float) -> dict:
-    """The step against DAQP's own solve time of the N = 3 QP, two ways. The issue's anchor
+    """The step against DAQP's own solve time of the N = 3 QP, two ways. The anchor
     ("DAQP's own API solves in about 6 us", 6 variables, 24 rows) is the wall time of one
     daqp.solve call on the full QP, cold: measured here on the recorded states. DAQP's internal
     timer (solve + setup time, the 'solver's own' column) is also given, on those QPs and on the

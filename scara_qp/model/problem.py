@@ -264,6 +264,8 @@ class Builder:
 def _assemble(params, table, pairs, reach, feat, q, t, rows_f, rows_i):
     P, J, H, f, limits, out = _setup(params, table, reach, q, t, rows_f, rows_i)
     m = _rows(int(params[0]), P, J, pairs, feat, limits, out)
+    if params[6] != 0:
+        _scale_rows(int(params[6]), H, rows_f, rows_i, m)
     return _pack(P, J, H, f, rows_f, rows_i, m)
 
 
@@ -271,7 +273,7 @@ def _assemble(params, table, pairs, reach, feat, q, t, rows_f, rows_i):
 def _setup(params, table, reach, q, t, rows_f, rows_i):
     """Kinematics, r_d(t), the objective and the link discs; the limits and row outputs the
     row kernels take (see _emit)."""
-    C0, eps, D, k1, cull, scaling = params[1], params[2], params[3], params[4], params[5], params[6]
+    C0, eps, D, k1, cull = params[1], params[2], params[3], params[4], params[5]
     n = table.shape[0]
     P, J = np.empty((n, 3, 2)), np.zeros((n, 3, 2, 2))
     _forward(table[:, 0:2], table[:, 2:4], q, P, J)
@@ -294,7 +296,7 @@ def _setup(params, table, reach, q, t, rows_f, rows_i):
     meta = rows_i[:, 4:].T  # robot_i, robot_j, feature_i, feature_j, row_id
     centre, radius = np.empty((n, 2)), np.empty(n)
     circles(P, centre, radius)
-    limits = (D, k1, table[:, 12:14], cull, reach, centre, radius, table[:, 14:16], scaling, H)
+    limits = (D, k1, table[:, 12:14], cull, reach, centre, radius, table[:, 14:16])
     return P, J, H, f, limits, (vals, cols, h, meta)
 
 
@@ -385,8 +387,8 @@ def _emit(d0, d1, J, i, ui, vi, s, j, uj, vj, t, fa, fb, rid, far, limits, out, 
     a row whose box-maximal left side is <= h never binds; one with |d| >= far (the pair's
     reach) is culled before its coefficients are computed, as it would fail that test too.
     d = a - b [m], a the point at s between critical points ui and vi of robot i, b the one at t
-    between uj and vj of robot j (see _dJ); the row is then scaled by _row_scale (culling
-    tests are scale-free). limits = (D, k1, qmax, cull, ..., scaling, H blocks); out = (vals,
+    between uj and vj of robot j (see _dJ), in the paper's scale (_scale_rows rescales the
+    emitted rows; culling tests are scale-free). limits = (D, k1, qmax, cull, ...); out = (vals,
     cols, h, meta). Returns the next free row."""
     D, k1, qmax, cull = limits[0], limits[1], limits[2], limits[3]
     if cull and d0 * d0 + d1 * d1 >= far * far:
@@ -399,12 +401,22 @@ def _emit(d0, d1, J, i, ui, vi, s, j, uj, vj, t, fa, fb, rid, far, limits, out, 
     top += abs(aj1) * qmax[j, 1]
     if cull and hr >= top:
         return m
-    w = _row_scale(limits[8], limits[9], i, j, ai0, ai1, aj0, aj1)
-    vals[m, 0], vals[m, 1], vals[m, 2], vals[m, 3] = w * ai0, w * ai1, w * aj0, w * aj1
-    h[m] = w * hr
+    vals[m, 0], vals[m, 1], vals[m, 2], vals[m, 3], h[m] = ai0, ai1, aj0, aj1, hr
     cols[m, 0], cols[m, 1], cols[m, 2], cols[m, 3] = 2 * i, 2 * i + 1, 2 * j, 2 * j + 1
     meta[0, m], meta[1, m], meta[2, m], meta[3, m], meta[4, m] = i, j, fa, fb, rid
     return m + 1
+
+
+@njit
+def _scale_rows(scaling, H, rows_f, rows_i, m):
+    """Multiply each of the first m rows (values and h) by its _row_scale factor, bit for bit
+    what scaling inside _emit gives. A pass of its own because that was measured: with the factor
+    in _emit (H in its limits), a grid-64 build with the paper's rows took about 5x longer."""
+    for r in range(m):
+        v = rows_f[r]
+        w = _row_scale(scaling, H, rows_i[r, 4], rows_i[r, 5], v[0], v[1], v[2], v[3])
+        for c in range(5):
+            v[c] *= w
 
 
 @njit

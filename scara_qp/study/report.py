@@ -152,28 +152,25 @@ class Table:
     def latex(self, keys: Sequence[str] | None = None) -> str:
         """A booktabs float of the columns `select(keys)` keeps, at its natural size: in one
         column (table) where it fits COLUMN_PT, else across both (table*), at 8 pt, or 7 pt
-        where 8 pt would not fit PAGE_PT; headers break before their unit. Needs the LaTeX
-        packages LATEX_PACKAGES."""
+        where 8 pt would not fit PAGE_PT; headers break before their unit, cells before a note
+        in parentheses. Needs the LaTeX packages LATEX_PACKAGES."""
         t = self.select(keys)
-        esc = latex_escape
         heads = [_header_lines(h) for h in t.header]
-        size, env = _layout([[*h, *(row[k] for row in t.rows)] for k, h in enumerate(heads)])
+        body = [[_cell_lines(c, k) for k, c in enumerate(row)] for row in t.rows]
+        size, env = _layout(
+            [[*h, *(x for row in body for x in row[k])] for k, h in enumerate(heads)]
+        )
         cells = [
-            [rf"\textbf{{{esc(c)}}}" if (r, k) in t.bold else esc(c) for k, c in enumerate(row)]
-            for r, row in enumerate(t.rows)
+            [_stack(lines, k, (r, k) in t.bold) for k, lines in enumerate(row)]
+            for r, row in enumerate(body)
         ]
         spec = "l" + "r" * (len(t.header) - 1)
-        breaks = r"\\"  # each line braced: a '[' after \\ would be read as a length
-        head = [
-            rf"\shortstack[{'l' if k == 0 else 'r'}]"
-            + "{" + breaks.join("{" + esc(x) + "}" for x in h) + "}"
-            for k, h in enumerate(heads)
-        ]  # fmt: skip
+        head = [_stack(h, k, False) for k, h in enumerate(heads)]
         lines = [
             rf"\begin{{{env}}}[t]",
             r"\centering",
             size,
-            rf"\caption{{{esc(t.full_caption())}}}",
+            rf"\caption{{{latex_escape(t.full_caption())}}}",
             rf"\label{{{t.label}}}",
             rf"\begin{{tabular}}{{{spec}}}",
             r"\toprule",
@@ -183,6 +180,25 @@ class Table:
         lines += [" & ".join(row) + r" \\" for row in cells]
         lines += [r"\bottomrule", r"\end{tabular}", rf"\end{{{env}}}"]
         return "\n".join(lines) + "\n"
+
+
+def _cell_lines(cell: str, column: int) -> list[str]:
+    """A cell as lines: a note in parentheses goes under the value ('50.0% [35.5, 64.5]
+    (fallback in 4)' in two lines), so that a note widens no column; the first column's names
+    stay whole."""
+    value, paren, note = cell.partition(" (")
+    return [value, paren.strip() + note] if paren and column else [cell]
+
+
+def _stack(lines: list[str], column: int, bold: bool) -> str:
+    """Lines as one LaTeX cell (escaped, bold if asked): a shortstack where there are several,
+    aligned as the column (first left, others right)."""
+    esc = [rf"\textbf{{{latex_escape(x)}}}" if bold else latex_escape(x) for x in lines]
+    if len(esc) == 1:
+        return esc[0]
+    breaks = r"\\"  # each line braced: a '[' after \\ would be read as a length
+    side = "l" if column == 0 else "r"
+    return rf"\shortstack[{side}]" + "{" + breaks.join("{" + x + "}" for x in esc) + "}"
 
 
 def _header_lines(header: str) -> list[str]:

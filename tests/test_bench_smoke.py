@@ -8,6 +8,7 @@ import contextlib
 import io
 import json
 import re
+import shutil
 import time
 from pathlib import Path
 
@@ -18,7 +19,8 @@ import pytest
 from scara_qp.backends import REGISTRY, available, parse_spec
 from scara_qp.cli import main
 from scara_qp.model.scenario import MODELS
-from scara_qp.study.harness import KEY_COLUMNS
+from scara_qp.study.harness import KEY_COLUMNS, read_results
+from scara_qp.study.publish import figures
 from scara_qp.study.sweep import read_sweep
 
 SWEEP = """\
@@ -150,24 +152,40 @@ def test_summary_tex_booktabs(bench: tuple[Path, Path, str]) -> None:
 
 
 def test_report_rebuilds_the_same_tables(bench: tuple[Path, Path, str]) -> None:
-    """`scara-qp report` on the finished sweep: byte-identical tables and README (with what
-    other tools appended to it), the same set of figure files, nothing simulated (summary.csv
-    and runs/ as they were)."""
+    """`scara-qp report` on the finished sweep: byte-identical tables, README (with what other
+    tools appended to it) and figures, nothing simulated (summary.csv and runs/ as they
+    were)."""
     out = bench[1]
     readme = out / "README.md"  # a section appended by another tool (make bench's timing) stays
     readme.write_text(readme.read_text() + "\n## How long it took\n\nA while.\n")
     files = ["summary.md", "summary.tex", "README.md", "summary.csv", "report.json"]
     files += sorted(str(p.relative_to(out)) for p in (out / "tables").iterdir())
     before = {f: (out / f).read_bytes() for f in files}
-    figures = sorted(p.name for p in (out / "figures").iterdir())
+    figures = {p.name: p.read_bytes() for p in (out / "figures").iterdir()}
     runs = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
     for f in (out / "figures").iterdir():
         f.unlink()
     with contextlib.redirect_stdout(io.StringIO()):
         assert main(["report", str(out)]) == 0
     assert {f: (out / f).read_bytes() for f in files} == before
-    assert sorted(p.name for p in (out / "figures").iterdir()) == figures
+    assert {p.name: p.read_bytes() for p in (out / "figures").iterdir()} == figures
     assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()} == runs
+
+
+def test_per_backend_panels_come_in_the_first_format_only(
+    bench: tuple[Path, Path, str], tmp_path: Path
+) -> None:
+    """Outside --quick, each backend's panels are drawn in the first figure format only, the
+    overlay of them all in every format."""
+    out = tmp_path / "results"
+    shutil.copytree(bench[1], out)
+    shutil.rmtree(out / "figures")
+    df = read_results(out / "summary.csv")
+    for formats in (("png", "pdf"), ("svg", "png")):
+        names = {p.name for p in figures(df, out, per_backend=True, formats=formats)}
+        first = {f"paper-encounter_points_{b}.{formats[0]}" for b in BACKENDS}
+        assert first <= names and not {n.replace(formats[0], formats[1]) for n in first} & names
+        assert {f"paper-encounter_points_compare.{f}" for f in formats} <= names
 
 
 def test_report_columns_and_bad_input(

@@ -19,6 +19,7 @@ from scara_qp.model import scenario
 from scara_qp.simulation.outputs import write_run
 from scara_qp.study.animate import _discs, animate_run
 from scara_qp.study.plots import (
+    FORMATS,
     backend_color,
     compare_panels,
     k0_comparison,
@@ -68,6 +69,19 @@ def test_save_formats(trace: Trace, tmp_path: Path) -> None:
     assert save(fig, tmp_path / "a.png", ["svg"]) == [tmp_path / "a.svg"]
     with pytest.raises(ValueError, match="png, pdf, svg"):
         save(fig, tmp_path / "b", ["jpg"])
+
+
+def test_saving_twice_gives_the_same_bytes(
+    trace: Trace, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No creation date in any format: scara-qp report rebuilds figures byte for byte. The two
+    saves are made at different times (matplotlib dates a file by SOURCE_DATE_EPOCH if set)."""
+    fig = paper_panels(trace)
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1000000000")
+    first = save(fig, tmp_path / "a" / "f", FORMATS)
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "2000000000")
+    second = save(fig, tmp_path / "b" / "f", FORMATS)
+    assert [p.read_bytes() for p in first] == [p.read_bytes() for p in second]
 
 
 def test_backend_colors_are_fixed_and_distinct() -> None:

@@ -35,6 +35,8 @@ from .style import SMALL_PT, Width, styled
 DPI = 200  # [dots/in] of raster formats
 FORMATS = ("png", "pdf", "svg")
 DEFAULT_FORMATS = ("png", "pdf")
+# no creation date in the files: the same figure is the same bytes (report rebuilds them alike)
+UNDATED = {"png": {}, "pdf": {"CreationDate": None}, "svg": {"Date": None}}
 # [m] tracking errors are clipped to this on log axes: 5x what the float32 joint angles of a
 # kept trace (outputs.save_trace) change in the end effectors
 ERROR_FLOOR = 1e-6
@@ -148,7 +150,7 @@ def save(fig: Figure, path: Path, formats: Iterable[str] = DEFAULT_FORMATS) -> l
     with style.paper():  # TrueType fonts in pdf and ps
         for fmt in formats:
             target = path.with_name(f"{stem}.{fmt}")
-            fig.savefig(target, dpi=DPI, format=fmt)
+            fig.savefig(target, dpi=DPI, format=fmt, metadata=UNDATED[fmt])
             out.append(target)
     return out
 

@@ -80,8 +80,9 @@ def figures(
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
 ) -> list[Path]:
     """Backend overlays, the k0 comparison, the runtime distributions and (per_backend) the
-    paper's panels for every (scenario, model, backend), from the traces kept in out/runs, each
-    in every one of formats (plots.FORMATS)."""
+    paper's panels for every (scenario, model, backend), from the traces kept in out/runs: each
+    in every one of formats (plots.FORMATS), the per-backend panels in the first of them only
+    (the overlay holds them all for a paper; a second format nearly doubles their cost)."""
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
     made: list[Path] = []
@@ -97,7 +98,7 @@ def figures(
             traces[backend] = tr
             if per_backend:
                 path = figure_path(figdir, scen, model, backend)
-                made += plots.save(plots.paper_panels(tr), path, formats)
+                made += plots.save(plots.paper_panels(tr), path, formats[:1])
         if len(traces) > 1:
             fig = plots.compare_panels(traces)
             made += plots.save(fig, figure_path(figdir, scen, model, "compare"), formats)

@@ -51,6 +51,7 @@ RC: dict[str, Any] = {
     "legend.borderaxespad": 0.3,
     "savefig.dpi": DPI,
     "figure.dpi": 100,
+    "svg.hashsalt": "scara-qp",  # fixed SVG element ids: the same figure is the same bytes
 }
 
 P = ParamSpec("P")

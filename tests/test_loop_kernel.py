@@ -65,6 +65,21 @@ def test_compiled_loop_is_the_python_loop(backend: str, spec: str, model: str) -
         assert compiled.active.max() > 0  # the encounter binds
 
 
+@pytest.mark.parametrize("rows", ["unit", "sigma"])
+@pytest.mark.parametrize("model", ["points", "capsules"])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_compiled_loop_scales_the_rows_as_python(backend: str, model: str, rows: str) -> None:
+    """Rescaled rows (safety.rows) in both loops: the network's answer depends on the scale,
+    so a loop that left the scaling out would differ (the exact DAQP's would not, nearly)."""
+    extra = [f"safety.rows={rows}"]
+    python, compiled = both("random-8:seed=1", backend, model, 600, extra)
+    assert differences(python, compiled) == []
+    paper = simulate(scenario.load("random-8:seed=1", model=model), make_backend(backend),
+                     steps=600)  # fmt: skip
+    if backend == "rnn":
+        assert not same_bits(paper.q, compiled.q)
+
+
 def test_the_comparison_sees_one_bit() -> None:
     """differences() is not blind: one ulp in one step of one field is found."""
     python, compiled = both("paper-encounter", "daqp", "points", steps=50)

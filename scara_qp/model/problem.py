@@ -263,10 +263,18 @@ class Builder:
 @njit
 def _assemble(params, table, pairs, reach, feat, q, t, rows_f, rows_i):
     P, J, H, f, limits, out = _setup(params, table, reach, q, t, rows_f, rows_i)
+    m = _scaled_rows(params, P, J, H, pairs, feat, limits, out, rows_f, rows_i)
+    return _pack(P, J, H, f, rows_f, rows_i, m)
+
+
+@njit
+def _scaled_rows(params, P, J, H, pairs, feat, limits, out, rows_f, rows_i):
+    """The step's rows (_rows) in the scale params[6] asks for (_scale_rows); returns m. What
+    _assemble and the compiled loop both call, so that neither leaves out the scaling."""
     m = _rows(int(params[0]), P, J, pairs, feat, limits, out)
     if params[6] != 0:
         _scale_rows(int(params[6]), H, rows_f, rows_i, m)
-    return _pack(P, J, H, f, rows_f, rows_i, m)
+    return m
 
 
 @njit

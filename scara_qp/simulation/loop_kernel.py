@@ -33,7 +33,7 @@ from ..backends.rnn import RNN, ConvergedRNN, substeps_warning
 from ..core.jit import HAVE_NUMBA, njit
 from ..core.native import clock_address, stamp_buffer
 from ..model.clearance import metric_pairs, pair_gaps
-from ..model.problem import Builder, _assemble, _rows, _setup
+from ..model.problem import Builder, _assemble, _scaled_rows, _setup
 from ..model.scenario import Scenario
 from .step import ACTIVE_TOL, advance, fallback
 
@@ -176,11 +176,10 @@ def _steps(k, end, pending, build, solver, logs, rec_f, rec_i, clock, stamp):
     params, table, pairs, reach, feat, rows_f, rows_i, lb, ub, dt, mpairs, gaps, radius = build
     kind, fl, it, daqp, network, x, z, z_box = solver
     q_log, dq_log, ee_log, command = logs
-    code = int(params[0])
     while k < end:
         t0 = now_ns(clock, stamp)
         P, J, H, f, limits, out = _setup(params, table, reach, q_log[k], k * dt, rows_f, rows_i)
-        m = _rows(code, P, J, pairs, feat, limits, out)
+        m = _scaled_rows(params, P, J, H, pairs, feat, limits, out, rows_f, rows_i)
         t1 = now_ns(clock, stamp)
         vals, h, cols, row_id = rows_f[:m, :4], rows_f[:m, 4], rows_i[:m, :4], rows_i[:m, 8]
         robot_i, robot_j = rows_i[:m, 4], rows_i[:m, 5]

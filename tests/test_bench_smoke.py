@@ -161,14 +161,14 @@ def test_report_rebuilds_the_same_tables(bench: tuple[Path, Path, str]) -> None:
     files = ["summary.md", "summary.tex", "README.md", "summary.csv", "report.json"]
     files += sorted(str(p.relative_to(out)) for p in (out / "tables").iterdir())
     before = {f: (out / f).read_bytes() for f in files}
-    figures = {p.name: p.read_bytes() for p in (out / "figures").iterdir()}
+    drawn = {p.name: p.read_bytes() for p in (out / "figures").iterdir()}
     runs = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
     for f in (out / "figures").iterdir():
         f.unlink()
     with contextlib.redirect_stdout(io.StringIO()):
         assert main(["report", str(out)]) == 0
     assert {f: (out / f).read_bytes() for f in files} == before
-    assert {p.name: p.read_bytes() for p in (out / "figures").iterdir()} == figures
+    assert {p.name: p.read_bytes() for p in (out / "figures").iterdir()} == drawn
     assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()} == runs
 
 

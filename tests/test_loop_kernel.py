@@ -69,14 +69,15 @@ def test_compiled_loop_is_the_python_loop(backend: str, spec: str, model: str) -
 @pytest.mark.parametrize("model", ["points", "capsules"])
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_compiled_loop_scales_the_rows_as_python(backend: str, model: str, rows: str) -> None:
-    """Rescaled rows (safety.rows) in both loops: the network's answer depends on the scale,
-    so a loop that left the scaling out would differ (the exact DAQP's would not, nearly)."""
+    """Rescaled rows (safety.rows) in both loops, bit for bit: a loop that left the scaling out
+    would differ (the network's answer depends on the scale; the exact solvers' in the last
+    bits). The network's run with paper rows differs, so the scaling is seen."""
     extra = [f"safety.rows={rows}"]
     python, compiled = both("random-8:seed=1", backend, model, 600, extra)
     assert differences(python, compiled) == []
-    paper = simulate(scenario.load("random-8:seed=1", model=model), make_backend(backend),
-                     steps=600)  # fmt: skip
     if backend == "rnn":
+        sc = scenario.load("random-8:seed=1", model=model)
+        paper = simulate(sc, make_backend(backend), steps=600)
         assert not same_bits(paper.q, compiled.q)
 
 

@@ -224,7 +224,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             workers=workers,
             scheduler=args.scheduler,
         )
-        write_report(df, sweep, out, env, formats=formats)
+        write_report(df, sweep, out, env, formats=formats, workers=workers)
     failed = int((df["error"].fillna("") != "").sum())
     print(f"{len(df)} runs of sweep {sweep.name} -> {out} ({failed} failed runs)")
     if failed:
@@ -252,10 +252,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     out = Path(args.results)
     formats = _formats(args.format)
     columns = [c for c in args.columns.split(",") if c] if args.columns else None
+    if args.workers < 1:
+        raise ConfigError("--workers", str(args.workers), "must be a positive integer")
     if not (out / MARKER).is_file():
         raise ConfigError(args.results, "", "not a results folder written by scara-qp bench")
     with locked(out):
-        rerender(out, formats, columns)
+        rerender(out, formats, columns, min(args.workers, os.cpu_count() or 1))
     print(f"tables, population statistics and figures of {out} written again")
     return 0
 
@@ -406,6 +408,12 @@ def parser() -> argparse.ArgumentParser:
         "--columns",
         help="the columns of the LaTeX tables, comma-separated keys (e.g. tracking_rms,"
         "solve_us_median; default: each table's paper set); summary.md keeps every column",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes for the figures (default 1; at most the CPUs; the same bytes either way)",
     )
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("generate", help="write a generated scenario as a scenario TOML file")

@@ -154,7 +154,7 @@ def test_summary_tex_booktabs(bench: tuple[Path, Path, str]) -> None:
 def test_report_rebuilds_the_same_tables(bench: tuple[Path, Path, str]) -> None:
     """`scara-qp report` on the finished sweep: byte-identical tables, README (with what other
     tools appended to it) and figures, nothing simulated (summary.csv and runs/ as they
-    were)."""
+    were); the figures made on two processes, the bench's on one."""
     out = bench[1]
     readme = out / "README.md"  # a section appended by another tool (make bench's timing) stays
     readme.write_text(readme.read_text() + "\n## How long it took\n\nA while.\n")
@@ -166,7 +166,7 @@ def test_report_rebuilds_the_same_tables(bench: tuple[Path, Path, str]) -> None:
     for f in (out / "figures").iterdir():
         f.unlink()
     with contextlib.redirect_stdout(io.StringIO()):
-        assert main(["report", str(out)]) == 0
+        assert main(["report", str(out), "--workers", "2"]) == 0
     assert {f: (out / f).read_bytes() for f in files} == before
     assert {p.name: p.read_bytes() for p in (out / "figures").iterdir()} == drawn
     assert {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()} == runs
@@ -181,8 +181,9 @@ def test_per_backend_panels_come_in_the_first_format_only(
     shutil.copytree(bench[1], out)
     shutil.rmtree(out / "figures")
     df = read_results(out / "summary.csv")
-    for formats in (("png", "pdf"), ("svg", "png")):
-        names = {p.name for p in figures(df, out, per_backend=True, formats=formats)}
+    for formats, workers in ((("png", "pdf"), 1), (("svg", "png"), 2)):
+        made = figures(df, out, per_backend=True, formats=formats, workers=workers)
+        names = {p.name for p in made}
         first = {f"paper-encounter_points_{b}.{formats[0]}" for b in BACKENDS}
         assert first <= names and not {n.replace(formats[0], formats[1]) for n in first} & names
         assert {f"paper-encounter_points_compare.{f}" for f in formats} <= names
@@ -194,6 +195,8 @@ def test_report_columns_and_bad_input(
     out = bench[1]
     assert main(["report", str(tmp_path)]) == 2  # not a results folder
     assert "not a results folder" in capsys.readouterr().err
+    assert main(["report", str(out), "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err
     before = (out / "tables" / "paperencounter-points.tex").read_bytes()
     assert main(["report", str(out), "--columns", "tracking_rms,bogus"]) == 2
     assert "bogus" in capsys.readouterr().err

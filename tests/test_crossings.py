@@ -69,3 +69,44 @@ def test_crossed_steps_equal_a_brute_force_count(tmp_path: Path) -> None:
     # the link clearance of a crossed run is 0: its depth is the cap d0, not a measurement
     assert metrics["min_link_clearance"] == 0.0
     assert metrics["link_violation_depth"] == sc.d0
+
+
+def _meet(p, p2, r, r2) -> bool:
+    """Whether segments [p, p2], [r, r2] (integer points) share a point, in exact rationals:
+    Cramer's rule where they are not parallel; where they are, collinear and overlapping."""
+    from fractions import Fraction as F
+
+    u = (F(p2[0] - p[0]), F(p2[1] - p[1]))
+    v = (F(r2[0] - r[0]), F(r2[1] - r[1]))
+    w = (F(r[0] - p[0]), F(r[1] - p[1]))
+    den = u[0] * v[1] - u[1] * v[0]
+    if den != 0:
+        s = (w[0] * v[1] - w[1] * v[0]) / den
+        t = (w[0] * u[1] - w[1] * u[0]) / den
+        return 0 <= s <= 1 and 0 <= t <= 1
+    if w[0] * u[1] - w[1] * u[0] != 0:  # parallel on two lines
+        return False
+    axis = 0 if u[0] != 0 or v[0] != 0 else 1
+    lo, hi = sorted((p[axis], p2[axis])), sorted((r[axis], r2[axis]))
+    return lo[0] <= hi[1] and hi[0] <= lo[1]
+
+
+def test_the_compiled_crossing_test_equals_exact_rationals() -> None:
+    """clearance._crossed on integer link ends (exact in floats) against _meet: crossing,
+    touching at an end or a side, collinear overlapping, collinear apart, parallel apart (links
+    of nonzero length, as every arm's)."""
+    from scara_qp.model.clearance import _crossed
+
+    rng = np.random.default_rng(5)
+    ends = rng.integers(-3, 4, size=(6000, 3, 3, 2)).astype(float)  # many degenerate cases
+    ends = ends[(np.diff(ends, axis=2) != 0).any(axis=3).all(axis=(1, 2))]  # links have length
+    pairs = np.array([[0, 1], [0, 2], [1, 2]])
+    got = np.zeros(len(ends), dtype=bool)
+    _crossed(ends, pairs, got)
+    links = [(i, j, a, b) for i, j in pairs for a in (0, 1) for b in (0, 1)]
+    want = [
+        any(_meet(e[i, a], e[i, a + 1], e[j, b], e[j, b + 1]) for i, j, a, b in links)
+        for e in ends.astype(int)
+    ]
+    np.testing.assert_array_equal(got, want)
+    assert 0.2 < got.mean() < 0.95

@@ -170,30 +170,60 @@ def links_crossed(arms: Arms, q: np.ndarray) -> np.ndarray:
     """(S,) bool: at joint angles q (S, N, 2) [rad], whether some link of one robot intersects
     (crosses or touches: true segment distance 0) a link of another. Only robot pairs whose
     workspace discs overlap can; per step and link pair, the sign test of 2-D orientations
-    (collinear segments cross where their extents overlap)."""
+    (collinear segments cross where their extents overlap), compiled (_crossed)."""
     pairs = pairs_within(arms, 0.0)
     S = q.shape[0]
+    out = np.zeros(S, dtype=np.bool_)
     if not len(pairs):
-        return np.zeros(S, dtype=bool)
+        return out
     q1, q12 = q[..., 0], q[..., 0] + q[..., 1]
     l1, l2 = arms.links[:, 0], arms.links[:, 1]
     elbow = arms.bases + l1[:, None] * np.stack([np.cos(q1), np.sin(q1)], axis=-1)
     tip = elbow + l2[:, None] * np.stack([np.cos(q12), np.sin(q12)], axis=-1)
     ends = np.stack([np.broadcast_to(arms.bases, elbow.shape), elbow, tip], axis=2)  # (S,N,3,2)
-    i, j = pairs[:, 0], pairs[:, 1]
-    a, b = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
-    p, p2 = ends[:, i][:, :, a], ends[:, i][:, :, a + 1]  # (S, P, 4, 2)
-    r, r2 = ends[:, j][:, :, b], ends[:, j][:, :, b + 1]
-    o1, o2 = _orient(p, p2, r), _orient(p, p2, r2)
-    o3, o4 = _orient(r, r2, p), _orient(r, r2, p2)
-    straddle = (o1 * o2 <= 0) & (o3 * o4 <= 0)
-    collinear = (o1 == 0) & (o2 == 0)
-    overlap = (np.minimum(p, p2) <= np.maximum(r, r2)) & (np.minimum(r, r2) <= np.maximum(p, p2))
-    overlap = overlap.all(axis=-1)
-    return (straddle & (~collinear | overlap)).any(axis=(1, 2))
+    _crossed(ends, pairs, out)
+    return out
 
 
-def _orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """The sign of the turn a -> b -> c (cross product of b - a and c - a), elementwise."""
-    u, v = b - a, c - a
-    return np.sign(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0])
+@njit
+def _orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+    """The sign of the turn a -> b -> c (cross product of b - a and c - a): 1, -1, 0 (nan for
+    nan input, as np.sign)."""
+    cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    if cross > 0.0:
+        return 1.0
+    if cross < 0.0:
+        return -1.0
+    return 0.0 if cross == 0.0 else np.nan
+
+
+@njit
+def _overlap(p: np.ndarray, p2: np.ndarray, r: np.ndarray, r2: np.ndarray) -> bool:
+    """Whether the bounding boxes of segments [p, p2] and [r, r2] overlap (touching counts)."""
+    for k in range(2):
+        if min(p[k], p2[k]) > max(r[k], r2[k]) or min(r[k], r2[k]) > max(p[k], p2[k]):
+            return False
+    return True
+
+
+@njit
+def _crossed(ends: np.ndarray, pairs: np.ndarray, out: np.ndarray) -> None:
+    """out[s] = whether at step s a link of robot pairs[k, 0] meets one of pairs[k, 1]; ends
+    (S, N, 3, 2) base, elbow, tip [m]. Link a runs from ends[.., a] to ends[.., a + 1]."""
+    for s in range(ends.shape[0]):
+        for k in range(pairs.shape[0]):
+            e, f = ends[s, pairs[k, 0]], ends[s, pairs[k, 1]]
+            for a in range(2):
+                for b in range(2):
+                    p, p2, r, r2 = e[a], e[a + 1], f[b], f[b + 1]
+                    o1, o2 = _orient(p, p2, r), _orient(p, p2, r2)
+                    o3, o4 = _orient(r, r2, p), _orient(r, r2, p2)
+                    if not (o1 * o2 <= 0.0 and o3 * o4 <= 0.0):
+                        continue
+                    if o1 != 0.0 or o2 != 0.0 or _overlap(p, p2, r, r2):
+                        out[s] = True
+                        break
+                if out[s]:
+                    break
+            if out[s]:
+                break

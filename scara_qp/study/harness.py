@@ -284,14 +284,7 @@ def _parallel(
 
         yield from run_on_cluster(tasks, execute, failed_row, keep, made_by, scheduler)
     elif workers > 1 and len(tasks) > 1:
-        # spawned, not forked: a worker holds no copy of the folder's lock, and it exits when
-        # this process dies (_exit_with_parent), so a killed bench leaves nothing behind
-        with ProcessPoolExecutor(
-            max_workers=workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=_exit_with_parent,
-            initargs=(os.getpid(),),
-        ) as pool:
+        with worker_pool(workers) as pool:
             futures = {pool.submit(execute, t, keep, made_by): t for t in tasks}
             for f in as_completed(futures):
                 try:
@@ -301,6 +294,18 @@ def _parallel(
     else:
         for t in tasks:
             yield execute(t, keep, made_by)
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of `workers` processes, spawned, not forked: a worker holds no copy of the
+    folder's lock, and it exits when this process dies (_exit_with_parent), so a killed bench
+    leaves nothing behind."""
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_exit_with_parent,
+        initargs=(os.getpid(),),
+    )
 
 
 WORKER_DIED = (

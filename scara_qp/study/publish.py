@@ -8,7 +8,7 @@ import hashlib
 import json
 import re
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +21,7 @@ from ..simulation.metrics import WARMUP_STEPS
 from ..simulation.outputs import atomic_write, load_trace
 from ..simulation.simulate import Trace
 from . import plots, population, population_plots
-from .harness import read_results
+from .harness import read_results, worker_pool
 from .report import Table, comparison, latex_document, ranking, unique_names
 from .sweep import Sweep, drawn, run_key, trace_file
 
@@ -73,98 +73,148 @@ def _trace_of(out: Path, row: pd.Series):
         return None  # none kept, or cut or damaged: the figure goes without it
 
 
+Job = tuple[Callable[..., list[Path]], tuple]  # a function making figures, its arguments
+
+
+def run_jobs(jobs: list[Job], workers: int = 1) -> list[Path]:
+    """Run the figure jobs, on `workers` processes where there are several (harness.worker_pool);
+    the paths they wrote, in job order (the figures are the same bytes either way)."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [path for fn, args in jobs for path in fn(*args)]
+    with worker_pool(min(workers, len(jobs))) as pool:
+        done = [pool.submit(fn, *args) for fn, args in jobs]
+        return [path for f in done for path in f.result()]
+
+
 def figures(
     df: pd.DataFrame,
     out: Path,
     per_backend: bool = True,
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
+    workers: int = 1,
 ) -> list[Path]:
+    """figure_jobs run on `workers` processes: the paths written."""
+    return run_jobs(figure_jobs(df, out, per_backend, formats), workers)
+
+
+def figure_jobs(
+    df: pd.DataFrame,
+    out: Path,
+    per_backend: bool = True,
+    formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
+) -> list[Job]:
     """Backend overlays, the k0 comparison, the runtime distributions and (per_backend) the
     paper's panels for every (scenario, model, backend), from the traces kept in out/runs: each
     in every one of formats (plots.FORMATS), the per-backend panels in the first of them only
-    (the overlay holds them all for a paper; a second format nearly doubles their cost)."""
+    (the overlay holds them all for a paper; a second format nearly doubles their cost). One
+    job per (scenario, model)."""
     figdir = out / "figures"
     figdir.mkdir(parents=True, exist_ok=True)
-    made: list[Path] = []
+    jobs: list[Job] = []
     ok = df[df["error"].fillna("") == ""]
     # figures of named scenarios as written (grid points and populations: their own figures)
     ok = ok[pd.Series([drawn(r) for r in ok.to_dict("records")], index=ok.index, dtype=bool)]
     for (scen, model), part in ok.groupby(["scenario", "model"], sort=False):
-        traces: dict[str, Trace] = {}
-        for backend, rows in part[part["repeat"] == 0].groupby("backend", sort=False):
-            tr = _trace_of(out, rows.iloc[0])
-            if tr is None:
-                continue
-            traces[backend] = tr
-            if per_backend:
-                path = figure_path(figdir, scen, model, backend)
-                made += plots.save(plots.paper_panels(tr), path, formats[:1])
-        if len(traces) > 1:
-            fig = plots.compare_panels(traces)
-            made += plots.save(fig, figure_path(figdir, scen, model, "compare"), formats)
-        times = {}
-        for backend in traces:
-            timed = part[(part["backend"] == backend) & part["timing_valid"].astype(bool)]
-            runs = [_trace_of(out, row) for _, row in timed.iterrows()]
-            series = [t.solve_ns[WARMUP_STEPS:] / 1e3 for t in runs if t is not None]
-            series = [s for s in series if s.size]  # runs shorter than the warm-up: no times
-            if series:
-                times[backend] = np.concatenate(series)
-        if times:
-            fig = plots.runtime_distribution(times, f"{scen}, {model}: solve time per step")
-            made += plots.save(fig, figure_path(figdir, scen, model, "runtime"), formats)
+        jobs.append((_scenario_figures, (part, out, scen, model, per_backend, formats)))
     rnn = ok[ok["backend"].str.match(r"^rnn(:|$)") & (ok["repeat"] == 0)]
     for (scen, model), part in rnn.groupby(["scenario", "model"], sort=False):
-        specs = list(dict.fromkeys(part["backend"]))
-        if len(specs) > 1:
-            traces = {}
-            for spec, rows in part.groupby("backend", sort=False):
-                tr = _trace_of(out, rows.iloc[0])
-                if tr is not None:
-                    traces[spec] = tr
-            fig = plots.k0_comparison(traces)
-            made += plots.save(fig, figure_path(figdir, scen, model, "k0"), formats)
+        if part["backend"].nunique() > 1:
+            jobs.append((_k0_figure, (part, out, scen, model, formats)))
+    return jobs
+
+
+def _scenario_figures(
+    part: pd.DataFrame, out: Path, scen: str, model: str, per_backend: bool, formats: tuple
+) -> list[Path]:
+    """One (scenario, model)'s per-backend panels, backend overlay and runtime distribution."""
+    figdir, made = out / "figures", []
+    traces: dict[str, Trace] = {}
+    for backend, rows in part[part["repeat"] == 0].groupby("backend", sort=False):
+        tr = _trace_of(out, rows.iloc[0])
+        if tr is None:
+            continue
+        traces[backend] = tr
+        if per_backend:
+            path = figure_path(figdir, scen, model, backend)
+            made += plots.save(plots.paper_panels(tr), path, formats[:1])
+    if len(traces) > 1:
+        fig = plots.compare_panels(traces)
+        made += plots.save(fig, figure_path(figdir, scen, model, "compare"), formats)
+    times = {}
+    for backend in traces:
+        timed = part[(part["backend"] == backend) & part["timing_valid"].astype(bool)]
+        runs = [_trace_of(out, row) for _, row in timed.iterrows()]
+        series = [t.solve_ns[WARMUP_STEPS:] / 1e3 for t in runs if t is not None]
+        series = [s for s in series if s.size]  # runs shorter than the warm-up: no times
+        if series:
+            times[backend] = np.concatenate(series)
+    if times:
+        fig = plots.runtime_distribution(times, f"{scen}, {model}: solve time per step")
+        made += plots.save(fig, figure_path(figdir, scen, model, "runtime"), formats)
     return made
 
 
-def population_figures(
+def _k0_figure(part: pd.DataFrame, out: Path, scen: str, model: str, formats: tuple) -> list[Path]:
+    """The network's runs of one (scenario, model) at several settings, overlaid."""
+    traces = {}
+    for spec, rows in part.groupby("backend", sort=False):
+        tr = _trace_of(out, rows.iloc[0])
+        if tr is not None:
+            traces[spec] = tr
+    fig = plots.k0_comparison(traces)
+    return plots.save(fig, figure_path(out / "figures", scen, model, "k0"), formats)
+
+
+def population_figure_jobs(
     stat: pd.DataFrame,
     runs: pd.DataFrame,
     out: Path,
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
-) -> list[Path]:
+) -> list[Job]:
     """Per (population, variant, model, profile): the RNN safety frontier (where several k0
     ran), the closest approach per backend, tracking against step time, performance profiles;
     per (population, profile) where the network ran in several models or row scalings: its
-    frontier over k0 rho with its cost (conditioning_frontier)."""
+    frontier over k0 rho with its cost (conditioning_frontier). One job per figure group."""
     figdir = out / "figures"
-    made: list[Path] = []
+    jobs: list[Job] = []
     keys = ["population", "variant", "model", "profile"]
     for k, (point, part) in enumerate(stat.groupby(keys, sort=False, dropna=False)):
         sel = np.logical_and.reduce([runs[c] == v for c, v in zip(keys, point, strict=True)])
-        these = runs[sel]
         name = f"population{k}_{point[2]}" + (f"_{point[1]}" if point[1] else "")
-        rnn = part["backend"].str.match(r"^rnn(:|$)")
-        plain = part[~rnn | (part["backend"] == "rnn")]  # one rnn line: its defaults
-        shown = these[these["backend"].isin(plain["backend"])]
-        figs = {"closest": population_plots.closest_approach(shown)}
-        if shown["timing_valid"].astype(bool).any():  # a group without timed runs: no times
-            figs["pareto"] = population_plots.tracking_vs_time(plain)
-            figs["profiles"] = population_plots.performance_profiles(shown)
-        if rnn.sum() > 2:
-            refs = part[~rnn]  # every other backend, rnn-converged included
-            figs["frontier"] = population_plots.safety_frontier(part[rnn], refs)
-        for what, fig in figs.items():
-            made += plots.save(fig, figure_path(figdir, name, what), formats)
+        jobs.append((_population_group, (part, runs[sel], figdir, name, formats)))
     for k, (_, part) in enumerate(stat.groupby(["population", "profile"], sort=False)):
         rnn = part[part["backend"].str.match(r"^rnn(:|$)")]
         if (
             rnn[["variant", "model"]].drop_duplicates().shape[0] > 1
             and rnn["backend"].nunique() > 1
         ):
-            fig = population_plots.conditioning_frontier(rnn)
-            made += plots.save(fig, figure_path(figdir, f"frontier{k}", "conditioning"), formats)
+            path = figure_path(figdir, f"frontier{k}", "conditioning")
+            jobs.append((_conditioning_figure, (rnn, path, formats)))
+    return jobs
+
+
+def _population_group(
+    part: pd.DataFrame, these: pd.DataFrame, figdir: Path, name: str, formats: tuple
+) -> list[Path]:
+    """One population grid point's figures: part its statistics rows, these its runs."""
+    rnn = part["backend"].str.match(r"^rnn(:|$)")
+    plain = part[~rnn | (part["backend"] == "rnn")]  # one rnn line: its defaults
+    shown = these[these["backend"].isin(plain["backend"])]
+    figs = {"closest": population_plots.closest_approach(shown)}
+    if shown["timing_valid"].astype(bool).any():  # a group without timed runs: no times
+        figs["pareto"] = population_plots.tracking_vs_time(plain)
+        figs["profiles"] = population_plots.performance_profiles(shown)
+    if rnn.sum() > 2:
+        refs = part[~rnn]  # every other backend, rnn-converged included
+        figs["frontier"] = population_plots.safety_frontier(part[rnn], refs)
+    made = []
+    for what, fig in figs.items():
+        made += plots.save(fig, figure_path(figdir, name, what), formats)
     return made
+
+
+def _conditioning_figure(rnn: pd.DataFrame, path: Path, formats: tuple) -> list[Path]:
+    return plots.save(population_plots.conditioning_frontier(rnn), path, formats)
 
 
 def write_report(
@@ -173,11 +223,12 @@ def write_report(
     out: Path,
     env: dict[str, Any],
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
+    workers: int = 1,
 ) -> None:
     """summary.md, summary.tex and tables/, population.csv, population_runs.csv,
     population_paired.csv (McNemar tests), environment.json, report.json (what the README says
-    of the sweep), figures/ (in formats) and README.md in out, for the rows df of
-    out/summary.csv (drawn as read back from it)."""
+    of the sweep), figures/ (in formats, made on `workers` processes) and README.md in out, for
+    the rows df of out/summary.csv (drawn as read back from it)."""
     context = {
         "mode": f"sweep {sweep.name}" + (", --quick" if env.get("quick") else ""),
         "timing_repeats": sweep.repeats - 1,
@@ -186,7 +237,7 @@ def write_report(
     atomic_write(out / "environment.json", json.dumps(env, indent=2) + "\n")
     atomic_write(out / "report.json", json.dumps(context, indent=2) + "\n")
     # from summary.csv as written (10 digits), as `scara-qp report` reads it: the same bytes
-    render(read_results(out / "summary.csv"), out, env, context, formats)
+    render(read_results(out / "summary.csv"), out, env, context, formats, workers=workers)
 
 
 REPORT_FILES = ("summary.csv", "environment.json", "report.json")  # what `report` reads
@@ -198,10 +249,12 @@ def rerender(
     out: Path,
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
     columns: Sequence[str] | None = None,
+    workers: int = 1,
 ) -> None:
     """Write out's tables, population statistics, figures and README.md again from its
     summary.csv, environment.json, report.json and runs/ (what bench wrote), simulating
-    nothing; columns: the paper tables' columns (report.py's keys; None: each table's own)."""
+    nothing; columns: the paper tables' columns (report.py's keys; None: each table's own);
+    workers: processes for the figures."""
     missing = [f for f in REPORT_FILES if not (out / f).is_file()]
     if missing:
         raise ScaraQPError(
@@ -212,7 +265,7 @@ def rerender(
         context = json.loads((out / "report.json").read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise ScaraQPError(f"{out}: environment.json or report.json unreadable ({e})") from None
-    render(read_results(out / "summary.csv"), out, env, context, formats, columns)
+    render(read_results(out / "summary.csv"), out, env, context, formats, columns, workers)
 
 
 def render(
@@ -222,9 +275,11 @@ def render(
     context: dict[str, Any],
     formats: tuple[str, ...] = plots.DEFAULT_FORMATS,
     columns: Sequence[str] | None = None,
+    workers: int = 1,
 ) -> None:
     """Every table (summary.md, summary.tex, tables/NAME.tex and .csv), the population
-    statistics, the figures and README.md, from the rows df and the kept traces in out/runs."""
+    statistics, the figures (on `workers` processes) and README.md, from the rows df and the
+    kept traces in out/runs."""
     profiles = list(dict.fromkeys(df["profile"]))
     tables = comparison(df, "default") + [ranking(df, p) for p in profiles]
     runs = population.per_run(df)
@@ -243,8 +298,9 @@ def render(
         atomic_write(out / "population.csv", stat.to_csv(index=False, float_format="%.10g"))
         paired = tests.to_csv(index=False, float_format="%.10g")
         atomic_write(out / "population_paired.csv", paired)
-    made = figures(df, out, per_backend=not env.get("quick"), formats=formats)
-    made += population_figures(stat, runs, out, formats) if len(stat) else []
+    jobs = figure_jobs(df, out, per_backend=not env.get("quick"), formats=formats)
+    jobs += population_figure_jobs(stat, runs, out, formats) if len(stat) else []
+    made = run_jobs(jobs, workers)
     head = README_HEAD.format(
         mode=context["mode"],
         commit=env.get("commit"),

@@ -1530,8 +1530,9 @@ def test_workers_are_bounded_by_runs_and_cpus(
     monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    from scara_qp.cli import bounded_workers
+    from scara_qp.cli import _logging, bounded_workers
 
+    _logging(verbose=False, quiet=False)  # the CLI's handler, on this test's captured stderr
     monkeypatch.setattr("os.cpu_count", lambda: cpus)
     assert bounded_workers(requested, tasks) == expected
     note = capsys.readouterr().err

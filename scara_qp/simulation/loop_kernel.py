@@ -225,16 +225,33 @@ def _steps(k, end, pending, build, solver, logs, rec_f, rec_i, clock, stamp):
 @njit
 def _record(k, m, status, its, own, H, f, cols, vals, h, lb, ub, x, z, z_box, rec_f, rec_i):
     """What step k's answer gives, as simulate records it: solver time, status, iterations,
-    rows, the largest multiplier (np.max's nan if any), the KKT residuals (nan dual and gap as
-    inf: the backends here report duals); no reference (opt_error nan)."""
+    rows, answer_metrics (the backends here report duals); no reference (opt_error nan)."""
     rec_f[0, k], rec_i[STATUS, k], rec_i[3, k], rec_i[4, k] = own, status, its, m
+    answer_metrics(k, H, f, cols, vals, h, lb, ub, x, z, z_box, True, rec_f)
+    rec_f[8, k] = np.nan
+
+
+@njit
+def answer_metrics(k, H, f, cols, vals, h, lb, ub, x, z, z_box, duals, rec_f):
+    """Step k's largest multiplier (np.max's nan if any; left 0 without rows) and KKT residuals
+    of the answer x (n,), z (m,), z_box (n,) into rec_f (FLOATS rows); without duals (a backend
+    that reports none) the multiplier, dual and gap are nan, else a nan dual or gap is inf."""
+    m = h.shape[0]
     if m:
-        top = z[0]
-        for r in range(m):
+        top = z[0] if duals else np.nan
+        for r in range(m if duals else 0):
             top = np.nan if np.isnan(z[r]) or np.isnan(top) else max(top, z[r])
         rec_f[4, k] = top
     primal, dual, gap = _residuals(H, f, cols, vals, h, lb, ub, x, z, z_box)
     rec_f[5, k] = primal
-    rec_f[6, k] = np.inf if np.isnan(dual) else dual
-    rec_f[7, k] = np.inf if np.isnan(gap) else gap
-    rec_f[8, k] = np.nan
+    rec_f[6, k] = (np.inf if np.isnan(dual) else dual) if duals else np.nan
+    rec_f[7, k] = (np.inf if np.isnan(gap) else gap) if duals else np.nan
+
+
+@njit
+def step_metrics(k, H, f, cols, vals, h, lb, ub, applied, x, z, z_box, duals, rec_f):
+    """The Python loop's per-step metrics in one call: the violation of the applied command
+    (n,) into rec_f, answer_metrics of (x, z, z_box); returns the rows active at `applied`."""
+    rec_f[3, k], active = _violation(cols, vals, h, lb, ub, applied, ACTIVE_TOL)
+    answer_metrics(k, H, f, cols, vals, h, lb, ub, x, z, z_box, duals, rec_f)
+    return active

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..backends import Backend, timed_solve
-from ..backends.kkt import residuals, violation_and_active
+from ..backends.kkt import violation_and_active
 from ..backends.reference import reference_solve
 from ..model.clearance import metric_pairs, pair_gaps
 from ..model.problem import QP, Builder
@@ -98,7 +97,8 @@ def simulate(
     builder = Builder(sc) if builder is None else builder
     pairs = metric_pairs(sc.arms)
     gaps = pair_gaps(sc.arms, pairs)
-    rec = {k: np.zeros(S) for k in loop_kernel.FLOATS}
+    rec_f = np.zeros((len(loop_kernel.FLOATS), S))  # its rows: the float records (views)
+    rec: dict[str, np.ndarray] = dict(zip(loop_kernel.FLOATS, rec_f, strict=True))
     for k in loop_kernel.INTS:
         rec[k] = np.zeros(S, dtype=np.int64)
     rec["status"] = np.empty(S, dtype=object)
@@ -136,18 +136,18 @@ def simulate(
         rec["solver_time"][k] = np.nan if sol.solver_time is None else sol.solver_time
         rec["status"][k], rec["fallback"][k] = sol.status.value, fb
         rec["iterations"][k], rec["rows"][k] = sol.iterations, qp.m
-        rec["max_violation"][k], rec["active"][k] = violation_and_active(qp, x, ACTIVE_TOL)
-        if qp.m:
-            rec["max_multiplier"][k] = np.max(sol.z) if duals and sol.z.size == qp.m else np.nan
-        res = residuals(qp, sol.x, sol.z, sol.z_box) if _shaped(sol, qp) else None
-        if res is not None:
-            rec["primal"][k] = res.primal
-            # nan means "no duals reported"; a backend that reports non-finite ones gets inf
-            for key, value in (("dual", res.dual), ("gap", res.gap)):
-                rec[key][k] = (np.inf if math.isnan(value) else value) if duals else np.nan
+        shaped = _shaped(sol, qp)
+        if shaped:  # nan dual and gap: no duals reported; a backend's non-finite ones give inf
+            answer = [np.ascontiguousarray(v, dtype=float) for v in (sol.x, sol.z, sol.z_box)]
+            rec["active"][k] = loop_kernel.step_metrics(k, qp.H_blocks, qp.f, qp.columns,
+                                                        qp.values, qp.h, qp.lb, qp.ub, x,
+                                                        *answer, duals, rec_f)  # fmt: skip
         else:
+            rec["max_violation"][k], rec["active"][k] = violation_and_active(qp, x, ACTIVE_TOL)
+            if qp.m:
+                rec["max_multiplier"][k] = np.max(sol.z) if duals and sol.z.size == qp.m else np.nan
             rec["primal"][k] = rec["dual"][k] = rec["gap"][k] = np.nan
-        if reference and res:
+        if reference and shaped:
             star = reference_solve(qp, avoid)
             rec["opt_error"][k] = float(np.abs(sol.x - star.x).max())
             reference_by.append(star.by)

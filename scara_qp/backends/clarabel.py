@@ -19,6 +19,7 @@ gives no separate solve timer, so the "own" time here includes the (small) bindi
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -27,7 +28,7 @@ import scipy.sparse as sp
 
 from ..model.problem import QP
 from .base import EPS, Backend, Option, Solution, Status, failed
-from .patterns import Window, candidate_matrix, triu_blocks, triu_values
+from .patterns import Window, candidate_matrix, triu_blocks, triu_flat
 from .registry import register
 
 # Every clarabel.SolverStatus member (clarabel 0.11), by name.
@@ -85,13 +86,21 @@ class Clarabel(Backend):
 
     def _build(self, qp: QP, candidates: np.ndarray, rows: np.ndarray) -> Any:
         """A new solver for A = [G over `candidates`; I; -I], qp's rows placed at `rows` (the
-        other candidate rows stay zero)."""
+        other candidate rows stay zero), with the buffers and index maps its updates reuse."""
         import clarabel
 
         n = qp.n
         eye = sp.identity(n, format="csc")
         A, self._slots = candidate_matrix(candidates, n, sp.vstack([eye, -eye]))
+        R = self._slots.shape[0]
         self._Ax, self._b = A.data, np.empty(A.shape[0])
+        self._slots_flat = self._slots.reshape(-1)
+        self._b_rows, self._b_ub, self._b_lb = self._b[:R], self._b[R : R + n], self._b[R + n :]
+        self._z = np.empty(A.shape[0])
+        self._z_ub, self._z_lb = self._z[R : R + n], self._z[R + n :]
+        self._Px, self._triu = np.empty(3 * (n // 2)), triu_flat(n // 2)
+        S = clarabel.SolverStatus
+        self._status = {getattr(S, k): v for k, v in STATUS.items() if hasattr(S, k)}
         self._fill(qp, rows)
         cones = [clarabel.NonnegativeConeT(A.shape[0])]
         return clarabel.DefaultSolver(
@@ -99,14 +108,22 @@ class Clarabel(Backend):
         )
 
     def _fill(self, qp: QP, rows: np.ndarray) -> None:
-        """Scatter qp's rows into the Ax and b buffers at `rows` of the solver's G part."""
-        R, n = self._slots.shape[0], qp.n
-        self._Ax[self._slots] = 0.0
+        """Scatter qp's rows into the Ax and b buffers at `rows` (m,) of the solver's G part;
+        the absent candidate rows are cleared only when there are any (m < R)."""
+        if rows.shape[0] < self._b_rows.shape[0]:
+            self._Ax[self._slots_flat] = 0.0
+            self._b_rows.fill(ABSENT_B)
         self._Ax[self._slots[rows]] = qp.values
-        self._b[:R] = ABSENT_B
-        self._b[rows] = qp.h
-        self._b[R : R + n] = qp.ub
-        self._b[R + n :] = -qp.lb
+        self._b_rows[rows] = qp.h
+        np.copyto(self._b_ub, qp.ub)
+        np.negative(qp.lb, out=self._b_lb)
+
+    def _update(self, qp: QP) -> None:
+        """The step's P (upper triangle of H, gathered into its buffer), q, A and b into the
+        solver (DefaultSolver.update, the extension's own entry point: clarabel has no Python
+        layer of its own)."""
+        np.take(qp.H_blocks, self._triu, out=self._Px)
+        self._solver.update(P=self._Px, q=qp.f, A=self._Ax, b=self._b)
 
     def _run(self, qp: QP) -> np.ndarray:
         """Solve qp (update or rebuild); the rows of the solver's G part that hold qp's rows."""
@@ -119,7 +136,7 @@ class Clarabel(Backend):
         else:
             rows = self._window.place
             self._fill(qp, rows)
-            self._solver.update(P=triu_values(qp.H_blocks), q=qp.f, A=self._Ax, b=self._b)
+            self._update(qp)
         return rows
 
     def solve(self, qp: QP) -> Solution:
@@ -127,17 +144,20 @@ class Clarabel(Backend):
         start = time.perf_counter_ns()
         sol = self._solver.solve()
         solve_s = (time.perf_counter_ns() - start) * 1e-9
-        status = STATUS.get(str(sol.status), Status.FAILED)
-        x = np.array(sol.x)
-        if status is Status.INFEASIBLE or not np.isfinite(x).all():
+        return self._answer(qp, sol, rows, solve_s)
+
+    def _answer(self, qp: QP, sol: Any, rows: np.ndarray, solve_s: float) -> Solution:
+        """The Solution of clarabel's solution `sol` (x and z are lists; z read into the z
+        buffer) for qp's rows at `rows`; solve_s [s] the solve call's wall time."""
+        status, x = self._status.get(sol.status, Status.FAILED), sol.x
+        if status is Status.INFEASIBLE or not all(map(math.isfinite, x)):
             bad = status if status is Status.INFEASIBLE else Status.FAILED
             return failed(qp, bad, int(sol.iterations))
-        z = np.array(sol.z)
-        R, n = self._slots.shape[0], qp.n
+        self._z[:] = sol.z
         return Solution(
-            x=x,
-            z=np.maximum(z[rows], 0.0),
-            z_box=z[R : R + n] - z[R + n :],
+            x=np.array(x),
+            z=np.maximum(self._z[rows], 0.0),
+            z_box=self._z_ub - self._z_lb,
             status=status,
             iterations=int(sol.iterations),
             solver_time=solve_s,

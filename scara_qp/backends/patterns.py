@@ -25,6 +25,11 @@ def triu_values(H_blocks: np.ndarray) -> np.ndarray:
     return H_blocks[:, _TRIU[0], _TRIU[1]].reshape(-1)
 
 
+def triu_flat(N: int) -> np.ndarray:
+    """(3N,) flat indices into H_blocks (N, 2, 2) of the `triu_values` entries, for np.take."""
+    return (4 * np.arange(N)[:, None] + [0, 1, 3]).reshape(-1)
+
+
 def candidate_matrix(
     candidates: np.ndarray, n: int, below: sp.spmatrix
 ) -> tuple[sp.csc_matrix, np.ndarray]:

@@ -23,7 +23,14 @@ import scipy.sparse as sp
 
 from ..model.problem import QP
 from .base import EPS, Backend, Option, Solution, Status, failed
-from .patterns import Window, block_slots, candidate_matrix, same_pattern, triu_blocks, triu_values
+from .patterns import (
+    Window,
+    block_slots,
+    candidate_matrix,
+    same_pattern,
+    triu_blocks,
+    triu_flat,
+)
 from .registry import register
 
 # Every piqp.Status member (piqp 0.7), by name.
@@ -74,40 +81,52 @@ class PIQP(Backend):
 
     def _setup_tables(self, qp: QP) -> None:
         """Index tables and buffers of a scenario; drops the solver."""
+        import piqp
+
         n = qp.n
         self._solver, self._candidates, self._n = None, qp.candidates, n
+        self._status = {getattr(piqp.Status, k): v for k, v in STATUS.items()}
         if self.settings["sparse"]:
-            self._P = triu_blocks(qp.H_blocks)
-            self._G, slots = candidate_matrix(self._window.rows, n, sp.csc_matrix((0, n)))
-            self._slots_i, self._slots_j = slots[:, :2].copy(), slots[:, 2:].copy()
+            self._P, self._triu = triu_blocks(qp.H_blocks), triu_flat(n // 2)
+            self._G, self._slots = candidate_matrix(self._window.rows, n, sp.csc_matrix((0, n)))
             self._hu = np.empty(self._window.size)
         else:
-            cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
-            self._cols_i, self._cols_j = cols[:, :2].copy(), cols[:, 2:].copy()
+            self._cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]  # (R, 4) G columns
             self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
+            self._gm = -1  # the row count the G buffers are sized for
+
+    def _dense_G(self, qp: QP) -> np.ndarray:
+        """qp's G (m, n), Fortran-ordered as DenseSolver takes it, in a buffer kept while m
+        stays: the entries the previous step wrote are cleared, then qp's rows scattered."""
+        n, m = qp.n, qp.m
+        if m != self._gm:
+            Gt = np.zeros((n, m))  # G = Gt.T
+            self._gm, self._G, self._G_flat = m, Gt.T, Gt.reshape(-1)
+            self._rows = np.arange(m)[:, None]
+        else:
+            self._G_flat[self._written] = 0.0
+        self._written = m * self._cols[qp.row_id] + self._rows  # (m, 4) positions in Gt.ravel()
+        self._G_flat[self._written] = qp.values
+        return self._G
 
     def _solve_dense(self, qp: QP) -> Any:
-        n, m = qp.n, qp.m
-        self._H.reshape(-1)[self._hslots] = qp.H_blocks.reshape(-1)  # symmetric: C = F order
-        Gt = np.zeros(n * m)  # G = Gt.T, Fortran-ordered (m, n) as DenseSolver takes it
-        rows = np.arange(m)[:, None]
-        Gt[m * self._cols_i[qp.row_id] + rows] = qp.a_i
-        Gt[m * self._cols_j[qp.row_id] + rows] = qp.a_j
-        Gt = Gt.reshape(n, m)
-        if self._solver is None or m != self._m:  # a dense solver keeps its sizes, not a pattern
-            self._solver, self._m = self._new_solver(), m
-            self._solver.setup(self._H, qp.f, None, None, Gt.T, None, qp.h, qp.lb, qp.ub)
+        np.put(self._H, self._hslots, qp.H_blocks)  # symmetric: C = F order
+        G = self._dense_G(qp)
+        if self._solver is None or qp.m != self._m:  # a dense solver keeps its sizes only
+            self._solver, self._m = self._new_solver(), qp.m
+            self._solver.setup(self._H, qp.f, None, None, G, None, qp.h, qp.lb, qp.ub)
         else:
-            self._solver.update(P=self._H, c=qp.f, G=Gt.T, h_u=qp.h, x_l=qp.lb, x_u=qp.ub)
+            self._solver.update(P=self._H, c=qp.f, G=G, h_u=qp.h, x_l=qp.lb, x_u=qp.ub)
         return self._solver
 
     def _solve_sparse(self, qp: QP) -> Any:
-        Gx, place = self._G.data, self._window.place
-        Gx.fill(0.0)
-        Gx[self._slots_i[place]], Gx[self._slots_j[place]] = qp.a_i, qp.a_j
-        self._hu.fill(ABSENT_H)
+        place = self._window.place
+        if place.shape[0] < self._hu.shape[0]:  # absent window rows: zero values, ABSENT_H
+            self._G.data.fill(0.0)
+            self._hu.fill(ABSENT_H)
+        self._G.data[self._slots[place]] = qp.values
         self._hu[place] = qp.h
-        self._P.data = triu_values(qp.H_blocks)
+        np.take(qp.H_blocks, self._triu, out=self._P.data)
         if self._solver is None:
             self._solver = self._new_solver()
             self._solver.setup(self._P, qp.f, None, None, self._G, None, self._hu, qp.lb, qp.ub)
@@ -124,16 +143,19 @@ class PIQP(Backend):
             self._setup_tables(qp)
         try:
             solver = self._solve_sparse(qp) if sparse else self._solve_dense(qp)
-            status = STATUS.get(solver.solve().name, Status.FAILED)
+            status = self._status.get(solver.solve(), Status.FAILED)
         except ValueError:  # data PIQP refuses at setup or update: start afresh next step
             self.reset()
             return failed(qp)
-        res = solver.result
+        return self._answer(qp, solver.result, status)
+
+    def _answer(self, qp: QP, res: Any, status: Status) -> Solution:
+        """The Solution of PIQP's result `res` (views into the solver, copied)."""
         info = res.info
         x = np.array(res.x)
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
             return failed(qp, status if status is Status.INFEASIBLE else Status.FAILED, info.iter)
-        z = res.z_u[self._window.place] if sparse else np.array(res.z_u)
+        z = res.z_u[self._window.place] if self.settings["sparse"] else np.array(res.z_u)
         return Solution(
             x=x,
             z=z,

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..model.problem import QP
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
-from .patterns import Window
+from .patterns import Window, block_slots
 from .registry import register
 
 # Every proxsuite.proxqp.QPSolverOutput member (proxsuite 0.8), by name.
@@ -74,11 +74,15 @@ class ProxQP(Backend):
 
         R, n = self._window.size, qp.n
         self._C = np.zeros((R, n))
+        self._C_flat = self._C.reshape(-1)
         cols = 2 * self._window.rows[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
         self._flat = np.arange(R)[:, None] * n + cols  # (R, 4) positions in C.ravel()
+        self._flat_all = self._flat.reshape(-1)
         self._l = np.full(R, -INFINITY)
         self._u = np.empty(R)
+        self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
         self._fill(qp)
+        np.put(self._H, self._hslots, qp.H_blocks)
         solver = proxqp.dense.QP(n, 0, R, True)
         s, opt = solver.settings, self.settings
         s.verbose = False
@@ -92,24 +96,35 @@ class ProxQP(Backend):
         s.initial_guess = (
             guess.WARM_START_WITH_PREVIOUS_RESULT if opt["warm_start"] else guess.NO_INITIAL_GUESS
         )
-        solver.init(qp.H, qp.f, None, None, self._C, self._l, self._u, qp.lb, qp.ub)
+        solver.init(self._H, qp.f, None, None, self._C, self._l, self._u, qp.lb, qp.ub)
+        out = proxqp.QPSolverOutput
+        self._status = {getattr(out, k): v for k, v in STATUS.items() if hasattr(out, k)}
+        self._gap_tol = 10 * (opt["eps"] or GAP_TOL)
         self._solver = solver
 
     def _fill(self, qp: QP) -> None:
-        """Scatter qp's rows into the window-sized C and u buffers."""
-        C, place = self._C.reshape(-1), self._window.place
-        C[self._flat] = 0.0
-        C[self._flat[place]] = qp.values
-        self._u.fill(INFINITY)
+        """Scatter qp's rows into the window-sized C and u buffers; the absent window rows are
+        cleared only when there are any (m < W)."""
+        place = self._window.place
+        if place.shape[0] < self._u.shape[0]:
+            self._C_flat[self._flat_all] = 0.0
+            self._u.fill(INFINITY)
+        self._C_flat[self._flat[place]] = qp.values
         self._u[place] = qp.h
+
+    def _update(self, qp: QP) -> None:
+        """The step's data into the workspace, H_blocks scattered into the dense H buffer (n, n)
+        (dense.QP.update, the extension's own entry point: proxsuite has no Python layer)."""
+        np.put(self._H, self._hslots, qp.H_blocks)
+        self._solver.update(
+            H=self._H, g=qp.f, C=self._C, l=self._l, u=self._u, l_box=qp.lb, u_box=qp.ub
+        )
 
     def solve(self, qp: QP) -> Solution:
         reused = not self._window.refresh(qp) and self._solver is not None
         if reused:
             self._fill(qp)
-            self._solver.update(
-                H=qp.H, g=qp.f, C=self._C, l=self._l, u=self._u, l_box=qp.lb, u_box=qp.ub
-            )
+            self._update(qp)
         else:
             self._setup(qp)
         sol = self._run(qp)
@@ -136,21 +151,21 @@ class ProxQP(Backend):
         )
 
     def _run(self, qp: QP) -> Solution:
-        """Solve the QP held in the workspace and read its answer for qp's rows."""
+        """Solve the QP held in the workspace and read its answer for qp's rows (x, z copied
+        out of the workspace's views)."""
         self._solver.solve()
         res = self._solver.results
         info = res.info
-        status = STATUS.get(info.status.name, Status.FAILED)
+        status = self._status.get(info.status, Status.FAILED)
         x = np.array(res.x)
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
             bad = status if status is Status.INFEASIBLE else Status.FAILED
             return failed(qp, bad, int(info.iter))
         z = np.array(res.z)
-        R = self._window.size
         return Solution(
             x=x,
             z=np.maximum(z[self._window.place], 0.0),
-            z_box=z[R:],
+            z_box=z[self._u.shape[0] :],
             status=status,
             iterations=int(info.iter),
             solver_time=float(info.solve_time) * 1e-6,
@@ -158,10 +173,12 @@ class ProxQP(Backend):
 
     def _complementary(self, sol: Solution, qp: QP) -> bool:
         """Whether the duality gap is within 10 eps relative to its largest term (as proxsuite
-        measures it; 10x: no false alarms at the tolerance)."""
-        x = sol.x
+        measures it; 10x: no false alarms at the tolerance). The five terms are summed in the
+        order numpy sums five (left to right)."""
+        x, z_box = sol.x, sol.z_box
         Hx = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1)
-        z_ub, z_lb = np.maximum(sol.z_box, 0.0), np.maximum(-sol.z_box, 0.0)
-        terms = np.array([x @ Hx, qp.f @ x, qp.h @ sol.z, qp.ub @ z_ub, -(qp.lb @ z_lb)])
-        tol = 10 * (self.settings["eps"] or GAP_TOL)
-        return abs(terms.sum()) <= tol * max(1.0, float(np.abs(terms).max()))
+        t0, t1, t2 = float(x @ Hx), float(qp.f @ x), float(qp.h @ sol.z)
+        t3 = float(qp.ub @ np.maximum(z_box, 0.0))
+        t4 = -float(qp.lb @ np.maximum(-z_box, 0.0))
+        big = max(1.0, abs(t0), abs(t1), abs(t2), abs(t3), abs(t4))
+        return abs(t0 + t1 + t2 + t3 + t4) <= self._gap_tol * big

@@ -4,6 +4,7 @@ PIQP) on the same recorded closed-loop QP sequences: the same answers bit for bi
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
 
 import numpy as np
@@ -235,3 +236,26 @@ def test_lean_wrapper_is_its_previous_path(spec: str, scenario_name: str, steps:
     qps = recorded(scenario_name, steps)
     kept = assert_same(lean, before, qps)
     assert kept > len(qps) // 2  # the in-place update path ran on most steps
+
+
+def dropping(qps: tuple, count: int) -> list:
+    """count QPs from qps with m >= 3, each without one of its rows in turn: the row set
+    changes on most steps while m often stays (what the kept scatter positions must notice)."""
+    out = []
+    for k, qp in enumerate(q for q in qps if q.m >= 3):
+        if len(out) == count:
+            break
+        keep = np.delete(np.arange(qp.m), (k // 2) % qp.m)
+        cut = {"values": qp.values[keep], "columns": qp.columns[keep], "h": qp.h[keep]}
+        out.append(replace(qp, index=qp.index[:, keep], **cut))
+    return out
+
+
+@pytest.mark.parametrize("spec", list(BEFORE))
+def test_lean_wrapper_follows_row_changes_at_the_same_count(spec: str) -> None:
+    package, before_class = BEFORE[spec]
+    pytest.importorskip(package)
+    lean = make_backend(spec)
+    qps = dropping(recorded("grid-16", 300), 200)
+    assert len(qps) == 200
+    assert_same(lean, before_class(**lean.settings), tuple(qps))

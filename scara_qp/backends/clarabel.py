@@ -96,11 +96,11 @@ class Clarabel(Backend):
         self._Ax, self._b = A.data, np.empty(A.shape[0])
         self._slots_flat = self._slots.reshape(-1)
         self._b_rows, self._b_ub, self._b_lb = self._b[:R], self._b[R : R + n], self._b[R + n :]
-        self._z = np.empty(A.shape[0])
-        self._z_ub, self._z_lb = self._z[R : R + n], self._z[R + n :]
+        self._z_box = slice(R, R + n), slice(R + n, None)  # z's upper and lower box duals
         self._Px, self._triu = np.empty(3 * (n // 2)), triu_flat(n // 2)
         S = clarabel.SolverStatus
         self._status = {getattr(S, k): v for k, v in STATUS.items() if hasattr(S, k)}
+        self._key = None  # the rows the buffers hold (bytes of `rows`)
         self._fill(qp, rows)
         cones = [clarabel.NonnegativeConeT(A.shape[0])]
         return clarabel.DefaultSolver(
@@ -108,12 +108,16 @@ class Clarabel(Backend):
         )
 
     def _fill(self, qp: QP, rows: np.ndarray) -> None:
-        """Scatter qp's rows into the Ax and b buffers at `rows` (m,) of the solver's G part;
-        the absent candidate rows are cleared only when there are any (m < R)."""
-        if rows.shape[0] < self._b_rows.shape[0]:
-            self._Ax[self._slots_flat] = 0.0
-            self._b_rows.fill(ABSENT_B)
-        self._Ax[self._slots[rows]] = qp.values
+        """Scatter qp's rows into the Ax and b buffers at `rows` (m,) of the solver's G part.
+        Their positions in Ax are kept while `rows` stays; when it changes, the absent rows
+        are cleared (where there are any: m < R)."""
+        key = rows.tobytes()
+        if key != self._key:
+            if rows.shape[0] < self._b_rows.shape[0]:
+                self._Ax[self._slots_flat] = 0.0
+                self._b_rows.fill(ABSENT_B)
+            self._at, self._key = self._slots[rows], key
+        self._Ax[self._at] = qp.values
         self._b_rows[rows] = qp.h
         np.copyto(self._b_ub, qp.ub)
         np.negative(qp.lb, out=self._b_lb)
@@ -147,17 +151,17 @@ class Clarabel(Backend):
         return self._answer(qp, sol, rows, solve_s)
 
     def _answer(self, qp: QP, sol: Any, rows: np.ndarray, solve_s: float) -> Solution:
-        """The Solution of clarabel's solution `sol` (x and z are lists; z read into the z
-        buffer) for qp's rows at `rows`; solve_s [s] the solve call's wall time."""
+        """The Solution of clarabel's solution `sol` (x and z come as lists) for qp's rows at
+        `rows`; solve_s [s] the solve call's wall time."""
         status, x = self._status.get(sol.status, Status.FAILED), sol.x
         if status is Status.INFEASIBLE or not all(map(math.isfinite, x)):
             bad = status if status is Status.INFEASIBLE else Status.FAILED
             return failed(qp, bad, int(sol.iterations))
-        self._z[:] = sol.z
+        z, (ub, lb) = np.array(sol.z), self._z_box
         return Solution(
             x=np.array(x),
-            z=np.maximum(self._z[rows], 0.0),
-            z_box=self._z_ub - self._z_lb,
+            z=np.maximum(z[rows], 0.0),
+            z_box=z[ub] - z[lb],
             status=status,
             iterations=int(sol.iterations),
             solver_time=solve_s,

@@ -90,6 +90,7 @@ class PIQP(Backend):
             self._P, self._triu = triu_blocks(qp.H_blocks), triu_flat(n // 2)
             self._G, self._slots = candidate_matrix(self._window.rows, n, sp.csc_matrix((0, n)))
             self._hu = np.empty(self._window.size)
+            self._key = None  # the window places G and h_u hold (bytes of place)
         else:
             self._cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]  # (R, 4) G columns
             self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
@@ -97,15 +98,17 @@ class PIQP(Backend):
 
     def _dense_G(self, qp: QP) -> np.ndarray:
         """qp's G (m, n), Fortran-ordered as DenseSolver takes it, in a buffer kept while m
-        stays: the entries the previous step wrote are cleared, then qp's rows scattered."""
-        n, m = qp.n, qp.m
+        stays; its scatter positions are kept while the rows (row_id) stay, and when they
+        change the entries the previous rows wrote are cleared first."""
+        n, m, key = qp.n, qp.m, qp.row_id.tobytes()
         if m != self._gm:
             Gt = np.zeros((n, m))  # G = Gt.T
             self._gm, self._G, self._G_flat = m, Gt.T, Gt.reshape(-1)
-            self._rows = np.arange(m)[:, None]
-        else:
+            self._rows, self._key = np.arange(m)[:, None], None
+        elif key != self._key:
             self._G_flat[self._written] = 0.0
-        self._written = m * self._cols[qp.row_id] + self._rows  # (m, 4) positions in Gt.ravel()
+        if key != self._key:  # (m, 4) positions of qp's rows' entries in Gt.ravel()
+            self._written, self._key = m * self._cols[qp.row_id] + self._rows, key
         self._G_flat[self._written] = qp.values
         return self._G
 
@@ -121,10 +124,13 @@ class PIQP(Backend):
 
     def _solve_sparse(self, qp: QP) -> Any:
         place = self._window.place
-        if place.shape[0] < self._hu.shape[0]:  # absent window rows: zero values, ABSENT_H
-            self._G.data.fill(0.0)
-            self._hu.fill(ABSENT_H)
-        self._G.data[self._slots[place]] = qp.values
+        key = place.tobytes()
+        if key != self._key:  # new places: absent window rows get zero values, ABSENT_H
+            if place.shape[0] < self._hu.shape[0]:
+                self._G.data.fill(0.0)
+                self._hu.fill(ABSENT_H)
+            self._at, self._key = self._slots[place], key
+        self._G.data[self._at] = qp.values
         self._hu[place] = qp.h
         np.take(qp.H_blocks, self._triu, out=self._P.data)
         if self._solver is None:

@@ -81,6 +81,7 @@ class ProxQP(Backend):
         self._l = np.full(R, -INFINITY)
         self._u = np.empty(R)
         self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
+        self._key = None  # the window places the buffers hold (bytes of place)
         self._fill(qp)
         np.put(self._H, self._hslots, qp.H_blocks)
         solver = proxqp.dense.QP(n, 0, R, True)
@@ -103,22 +104,26 @@ class ProxQP(Backend):
         self._solver = solver
 
     def _fill(self, qp: QP) -> None:
-        """Scatter qp's rows into the window-sized C and u buffers; the absent window rows are
-        cleared only when there are any (m < W)."""
+        """Scatter qp's rows into the window-sized C and u buffers. Their positions in C are
+        kept while the rows' window places stay; when they change, the absent window rows are
+        cleared (where there are any: m < W)."""
         place = self._window.place
-        if place.shape[0] < self._u.shape[0]:
-            self._C_flat[self._flat_all] = 0.0
-            self._u.fill(INFINITY)
-        self._C_flat[self._flat[place]] = qp.values
+        key = place.tobytes()
+        if key != self._key:
+            if place.shape[0] < self._u.shape[0]:
+                self._C_flat[self._flat_all] = 0.0
+                self._u.fill(INFINITY)
+            self._at, self._key = self._flat[place], key
+        self._C_flat[self._at] = qp.values
         self._u[place] = qp.h
 
     def _update(self, qp: QP) -> None:
         """The step's data into the workspace, H_blocks scattered into the dense H buffer (n, n)
-        (dense.QP.update, the extension's own entry point: proxsuite has no Python layer)."""
+        (dense.QP.update, the extension's own entry point: proxsuite has no Python layer). l,
+        -INFINITY on every window row, stays as init set it (an update leaves what it is not
+        given as it was)."""
         np.put(self._H, self._hslots, qp.H_blocks)
-        self._solver.update(
-            H=self._H, g=qp.f, C=self._C, l=self._l, u=self._u, l_box=qp.lb, u_box=qp.ub
-        )
+        self._solver.update(H=self._H, g=qp.f, C=self._C, u=self._u, l_box=qp.lb, u_box=qp.ub)
 
     def solve(self, qp: QP) -> Solution:
         reused = not self._window.refresh(qp) and self._solver is not None

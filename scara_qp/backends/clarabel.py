@@ -126,7 +126,7 @@ class Clarabel(Backend):
         """The step's P (upper triangle of H, gathered into its buffer), q, A and b into the
         solver (DefaultSolver.update, the extension's own entry point: clarabel has no Python
         layer of its own)."""
-        np.take(qp.H_blocks, self._triu, out=self._Px)
+        qp.H_blocks.take(self._triu, out=self._Px)
         self._solver.update(P=self._Px, q=qp.f, A=self._Ax, b=self._b)
 
     def _run(self, qp: QP) -> np.ndarray:

@@ -26,7 +26,7 @@ def triu_values(H_blocks: np.ndarray) -> np.ndarray:
 
 
 def triu_flat(N: int) -> np.ndarray:
-    """(3N,) flat indices into H_blocks (N, 2, 2) of the `triu_values` entries, for np.take."""
+    """(3N,) flat indices into H_blocks (N, 2, 2) of the `triu_values` entries, for take."""
     return (4 * np.arange(N)[:, None] + [0, 1, 3]).reshape(-1)
 
 

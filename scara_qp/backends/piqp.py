@@ -113,7 +113,7 @@ class PIQP(Backend):
         return self._G
 
     def _solve_dense(self, qp: QP) -> Any:
-        np.put(self._H, self._hslots, qp.H_blocks)  # symmetric: C = F order
+        self._H.put(self._hslots, qp.H_blocks)  # symmetric: C = F order
         G = self._dense_G(qp)
         if self._solver is None or qp.m != self._m:  # a dense solver keeps its sizes only
             self._solver, self._m = self._new_solver(), qp.m
@@ -132,7 +132,7 @@ class PIQP(Backend):
             self._at, self._key = self._slots[place], key
         self._G.data[self._at] = qp.values
         self._hu[place] = qp.h
-        np.take(qp.H_blocks, self._triu, out=self._P.data)
+        qp.H_blocks.take(self._triu, out=self._P.data)
         if self._solver is None:
             self._solver = self._new_solver()
             self._solver.setup(self._P, qp.f, None, None, self._G, None, self._hu, qp.lb, qp.ub)

@@ -3,7 +3,7 @@
 One proxsuite.proxqp.dense.QP(n, 0, W, box_constraints=True) holds a window of W candidate rows
 (patterns.Window: the rows present, kept while they recur): C (W, n) is dense, absent rows are
 zero with u = 1e20 (proxsuite's infinity), l = -1e20. Each step scatters the present rows into C
-by their window position and calls update(H, g, C, l, u, l_box, u_box), which keeps the
+by their window position and calls update(H, g, C, u, l_box, u_box), which keeps the
 workspace, the previous result and the Ruiz scaling computed at init (update_preconditioner=True
 would recompute it, at ~2x the cost of the whole step at N = 10). The workspace is rebuilt when
 a row outside the window appears, the scenario changes, or a solve did not succeed.
@@ -83,7 +83,7 @@ class ProxQP(Backend):
         self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
         self._key = None  # the window places the buffers hold (bytes of place)
         self._fill(qp)
-        np.put(self._H, self._hslots, qp.H_blocks)
+        self._H.put(self._hslots, qp.H_blocks)
         solver = proxqp.dense.QP(n, 0, R, True)
         s, opt = solver.settings, self.settings
         s.verbose = False
@@ -122,7 +122,7 @@ class ProxQP(Backend):
         (dense.QP.update, the extension's own entry point: proxsuite has no Python layer). l,
         -INFINITY on every window row, stays as init set it (an update leaves what it is not
         given as it was)."""
-        np.put(self._H, self._hslots, qp.H_blocks)
+        self._H.put(self._hslots, qp.H_blocks)
         self._solver.update(H=self._H, g=qp.f, C=self._C, u=self._u, l_box=qp.lb, u_box=qp.ub)
 
     def solve(self, qp: QP) -> Solution:
@@ -167,10 +167,11 @@ class ProxQP(Backend):
             bad = status if status is Status.INFEASIBLE else Status.FAILED
             return failed(qp, bad, int(info.iter))
         z = np.array(res.z)
+        R = self._window.size
         return Solution(
             x=x,
             z=np.maximum(z[self._window.place], 0.0),
-            z_box=z[self._u.shape[0] :],
+            z_box=z[R:],
             status=status,
             iterations=int(info.iter),
             solver_time=float(info.solve_time) * 1e-6,

@@ -217,25 +217,27 @@ class BeforePIQP(PIQP):
         )
 
 
+# spec: (package, previous path, whether it keeps its solver across steps)
 BEFORE = {
-    "clarabel": ("clarabel", BeforeClarabel),
-    "proxqp": ("proxsuite", BeforeProxQP),
-    "piqp": ("piqp", BeforePIQP),
-    "piqp:sparse=true": ("piqp", BeforePIQP),
+    "clarabel": ("clarabel", BeforeClarabel, True),
+    "clarabel:update=false": ("clarabel", BeforeClarabel, False),
+    "proxqp": ("proxsuite", BeforeProxQP, True),
+    "piqp": ("piqp", BeforePIQP, True),
+    "piqp:sparse=true": ("piqp", BeforePIQP, True),
 }
 
 
 @pytest.mark.parametrize("spec", list(BEFORE))
 @pytest.mark.parametrize(("scenario_name", "steps"), SEQUENCES)
 def test_lean_wrapper_is_its_previous_path(spec: str, scenario_name: str, steps: int) -> None:
-    package, before_class = BEFORE[spec]
+    package, before_class, keeps = BEFORE[spec]
     pytest.importorskip(package)
     lean = make_backend(spec)
     before = before_class(**lean.settings)
     assert type(lean) is before_class.__base__
     qps = recorded(scenario_name, steps)
     kept = assert_same(lean, before, qps)
-    assert kept > len(qps) // 2  # the in-place update path ran on most steps
+    assert (kept > len(qps) // 2) is keeps  # the in-place update path ran on most steps
 
 
 def dropping(qps: tuple, count: int) -> list:
@@ -253,7 +255,7 @@ def dropping(qps: tuple, count: int) -> list:
 
 @pytest.mark.parametrize("spec", list(BEFORE))
 def test_lean_wrapper_follows_row_changes_at_the_same_count(spec: str) -> None:
-    package, before_class = BEFORE[spec]
+    package, before_class, _ = BEFORE[spec]
     pytest.importorskip(package)
     lean = make_backend(spec)
     qps = dropping(recorded("grid-16", 300), 200)

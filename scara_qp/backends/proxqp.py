@@ -3,7 +3,7 @@
 One proxsuite.proxqp.dense.QP(n, 0, W, box_constraints=True) holds a window of W candidate rows
 (patterns.Window: the rows present, kept while they recur): C (W, n) is dense, absent rows are
 zero with u = 1e20 (proxsuite's infinity), l = -1e20. Each step scatters the present rows into C
-by their window position and calls update(H, g, C, l, u, l_box, u_box), which keeps the
+by their window position and calls update(H, g, C, u, l_box, u_box), which keeps the
 workspace, the previous result and the Ruiz scaling computed at init (update_preconditioner=True
 would recompute it, at ~2x the cost of the whole step at N = 10). The workspace is rebuilt when
 a row outside the window appears, the scenario changes, or a solve did not succeed.
@@ -35,7 +35,7 @@ import numpy as np
 
 from ..model.problem import QP
 from .base import EPS, WARM, Backend, Option, Solution, Status, failed
-from .patterns import Window
+from .patterns import Window, block_slots
 from .registry import register
 
 # Every proxsuite.proxqp.QPSolverOutput member (proxsuite 0.8), by name.
@@ -74,11 +74,16 @@ class ProxQP(Backend):
 
         R, n = self._window.size, qp.n
         self._C = np.zeros((R, n))
+        self._C_flat = self._C.reshape(-1)
         cols = 2 * self._window.rows[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
         self._flat = np.arange(R)[:, None] * n + cols  # (R, 4) positions in C.ravel()
+        self._flat_all = self._flat.reshape(-1)
         self._l = np.full(R, -INFINITY)
         self._u = np.empty(R)
+        self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
+        self._key = None  # the window places the buffers hold (bytes of place)
         self._fill(qp)
+        self._H.put(self._hslots, qp.H_blocks)
         solver = proxqp.dense.QP(n, 0, R, True)
         s, opt = solver.settings, self.settings
         s.verbose = False
@@ -92,24 +97,39 @@ class ProxQP(Backend):
         s.initial_guess = (
             guess.WARM_START_WITH_PREVIOUS_RESULT if opt["warm_start"] else guess.NO_INITIAL_GUESS
         )
-        solver.init(qp.H, qp.f, None, None, self._C, self._l, self._u, qp.lb, qp.ub)
+        solver.init(self._H, qp.f, None, None, self._C, self._l, self._u, qp.lb, qp.ub)
+        out = proxqp.QPSolverOutput
+        self._status = {getattr(out, k): v for k, v in STATUS.items() if hasattr(out, k)}
+        self._gap_tol = 10 * (opt["eps"] or GAP_TOL)
         self._solver = solver
 
     def _fill(self, qp: QP) -> None:
-        """Scatter qp's rows into the window-sized C and u buffers."""
-        C, place = self._C.reshape(-1), self._window.place
-        C[self._flat] = 0.0
-        C[self._flat[place]] = qp.values
-        self._u.fill(INFINITY)
+        """Scatter qp's rows into the window-sized C and u buffers. Their positions in C are
+        kept while the rows' window places stay; when they change, the absent window rows are
+        cleared (where there are any: m < W)."""
+        place = self._window.place
+        key = place.tobytes()
+        if key != self._key:
+            if place.shape[0] < self._u.shape[0]:
+                self._C_flat[self._flat_all] = 0.0
+                self._u.fill(INFINITY)
+            self._at, self._key = self._flat[place], key
+        self._C_flat[self._at] = qp.values
         self._u[place] = qp.h
+
+    def _update(self, qp: QP) -> None:
+        """The step's data into the workspace, H_blocks scattered into the dense H buffer (n, n)
+        (dense.QP.update, the extension's own entry point: proxsuite has no Python layer). l,
+        -INFINITY on every window row, stays as init set it (an update leaves what it is not
+        given as it was)."""
+        self._H.put(self._hslots, qp.H_blocks)
+        self._solver.update(H=self._H, g=qp.f, C=self._C, u=self._u, l_box=qp.lb, u_box=qp.ub)
 
     def solve(self, qp: QP) -> Solution:
         reused = not self._window.refresh(qp) and self._solver is not None
         if reused:
             self._fill(qp)
-            self._solver.update(
-                H=qp.H, g=qp.f, C=self._C, l=self._l, u=self._u, l_box=qp.lb, u_box=qp.ub
-            )
+            self._update(qp)
         else:
             self._setup(qp)
         sol = self._run(qp)
@@ -136,11 +156,12 @@ class ProxQP(Backend):
         )
 
     def _run(self, qp: QP) -> Solution:
-        """Solve the QP held in the workspace and read its answer for qp's rows."""
+        """Solve the QP held in the workspace and read its answer for qp's rows (x, z copied
+        out of the workspace's views)."""
         self._solver.solve()
         res = self._solver.results
         info = res.info
-        status = STATUS.get(info.status.name, Status.FAILED)
+        status = self._status.get(info.status, Status.FAILED)
         x = np.array(res.x)
         if status is Status.INFEASIBLE or not np.isfinite(x).all():
             bad = status if status is Status.INFEASIBLE else Status.FAILED
@@ -158,10 +179,12 @@ class ProxQP(Backend):
 
     def _complementary(self, sol: Solution, qp: QP) -> bool:
         """Whether the duality gap is within 10 eps relative to its largest term (as proxsuite
-        measures it; 10x: no false alarms at the tolerance)."""
-        x = sol.x
+        measures it; 10x: no false alarms at the tolerance). The five terms are summed in the
+        order numpy sums five (left to right)."""
+        x, z_box = sol.x, sol.z_box
         Hx = (qp.H_blocks @ x.reshape(-1, 2, 1)).reshape(-1)
-        z_ub, z_lb = np.maximum(sol.z_box, 0.0), np.maximum(-sol.z_box, 0.0)
-        terms = np.array([x @ Hx, qp.f @ x, qp.h @ sol.z, qp.ub @ z_ub, -(qp.lb @ z_lb)])
-        tol = 10 * (self.settings["eps"] or GAP_TOL)
-        return abs(terms.sum()) <= tol * max(1.0, float(np.abs(terms).max()))
+        t0, t1, t2 = float(x @ Hx), float(qp.f @ x), float(qp.h @ sol.z)
+        t3 = float(qp.ub @ np.maximum(z_box, 0.0))
+        t4 = -float(qp.lb @ np.maximum(-z_box, 0.0))
+        big = max(1.0, abs(t0), abs(t1), abs(t2), abs(t3), abs(t4))
+        return abs(t0 + t1 + t2 + t3 + t4) <= self._gap_tol * big

@@ -214,6 +214,7 @@ def _population_group(
 
 
 def _conditioning_figure(rnn: pd.DataFrame, path: Path, formats: tuple) -> list[Path]:
+    """The network's frontier over k0 rho per model and row scaling (its statistics rows)."""
     return plots.save(population_plots.conditioning_frontier(rnn), path, formats)
 
 

@@ -6,8 +6,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..core.jit import njit
 from ..model.clearance import links_crossed
-from ..model.problem import Builder
+from ..model.problem import Builder, _scaled_rows, _setup
 from .simulate import FALLBACKS, Trace
 
 WARMUP_STEPS = 10  # timing statistics skip the first steps (JIT, caches, workspace setup)
@@ -89,13 +90,32 @@ def barrier_slack(trace: Trace) -> np.ndarray:
     steps = np.flatnonzero(trace.max_violation > SLACK_FLOOR)
     if not steps.size:
         return out
-    builder = Builder(replace(sc, rows="paper"))
-    D, k1 = builder.clearance, sc.gain
-    for k in steps:
-        qp = builder.build(trace.q[k], trace.t[k])
-        v = max(float((qp.G @ trace.dq[k] - qp.h).max(initial=0.0)), 0.0)
-        out[k] = D - np.sqrt(max(D * D - 2.0 * v / k1, 0.0))
+    b = Builder(replace(sc, rows="paper"))
+    D, k1 = b.clearance, sc.gain
+    v = np.empty(steps.size)
+    q, t, dq = (np.ascontiguousarray(a, float) for a in (trace.q, trace.t, trace.dq))
+    _paper_violations(b._params, b._table, b.pairs, b._reach, b._feat, q, t, dq, steps,
+                      b._rows_f, b._rows_i, v)  # fmt: skip
+    out[steps] = D - np.sqrt(np.maximum(D * D - 2.0 * v / k1, 0.0))
     return out
+
+
+@njit
+def _paper_violations(params, table, pairs, reach, feat, q, t, dq, steps, rows_f, rows_i, v):
+    """v[s] = max((G dq - h)+) over the rows the builder (its arrays) emits at step k = steps[s]
+    (q[k] (N, 2) [rad], t[k] [s]) for the applied command dq[k] (2N,): the compiled loop's build
+    (_setup, _scaled_rows), one step at a time, without a QP object per step."""
+    for s in range(steps.shape[0]):
+        k = steps[s]
+        P, J, H, f, limits, out = _setup(params, table, reach, q[k], t[k], rows_f, rows_i)
+        m = _scaled_rows(params, P, J, H, pairs, feat, limits, out, rows_f, rows_i)
+        worst = 0.0
+        for r in range(m):
+            g = 0.0
+            for c in range(4):
+                g += rows_f[r, c] * dq[k, rows_i[r, c]]
+            worst = max(worst, g - rows_f[r, 4])
+        v[s] = worst
 
 
 def solution_quality(trace: Trace) -> dict[str, float]:

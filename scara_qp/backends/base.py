@@ -52,6 +52,12 @@ class Solution:
         return self.status in (Status.SOLVED, Status.TRACKING) and bool(np.isfinite(self.x).all())
 
 
+def by_member(members: Any, by_name: dict[str, Status]) -> dict[Any, Status]:
+    """A solver's status table by_name (its status names -> Status) keyed by the members of its
+    status enum `members` (a name the installed version lacks is left out)."""
+    return {getattr(members, k): v for k, v in by_name.items() if hasattr(members, k)}
+
+
 def failed(qp: QP, status: Status = Status.FAILED, iterations: int = 0) -> Solution:
     """A Solution that carries no usable answer (x = 0, zero duals)."""
     return Solution(np.zeros(qp.n), np.zeros(qp.m), np.zeros(qp.n), status, iterations)

@@ -27,8 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..model.problem import QP
-from .base import EPS, Backend, Option, Solution, Status, failed
-from .patterns import Window, candidate_matrix, triu_blocks, triu_flat
+from .base import EPS, Backend, Option, Solution, Status, by_member, failed
+from .patterns import Scatter, Window, candidate_matrix, triu_blocks, triu_flat
 from .registry import register
 
 # Every clarabel.SolverStatus member (clarabel 0.11), by name.
@@ -94,13 +94,11 @@ class Clarabel(Backend):
         A, self._slots = candidate_matrix(candidates, n, sp.vstack([eye, -eye]))
         R = self._slots.shape[0]
         self._Ax, self._b = A.data, np.empty(A.shape[0])
-        self._slots_flat = self._slots.reshape(-1)
         self._b_rows, self._b_ub, self._b_lb = self._b[:R], self._b[R : R + n], self._b[R + n :]
         self._z_box = slice(R, R + n), slice(R + n, None)  # z's upper and lower box duals
         self._Px, self._triu = np.empty(3 * (n // 2)), triu_flat(n // 2)
-        S = clarabel.SolverStatus
-        self._status = {getattr(S, k): v for k, v in STATUS.items() if hasattr(S, k)}
-        self._key = None  # the rows the buffers hold (bytes of `rows`)
+        self._status = by_member(clarabel.SolverStatus, STATUS)
+        self._scatter = Scatter(self._slots)
         self._fill(qp, rows)
         cones = [clarabel.NonnegativeConeT(A.shape[0])]
         return clarabel.DefaultSolver(
@@ -111,13 +109,10 @@ class Clarabel(Backend):
         """Scatter qp's rows into the Ax and b buffers at `rows` (m,) of the solver's G part.
         Their positions in Ax are kept while `rows` stays; when it changes, the absent rows
         are cleared (where there are any: m < R)."""
-        key = rows.tobytes()
-        if key != self._key:
-            if rows.shape[0] < self._b_rows.shape[0]:
-                self._Ax[self._slots_flat] = 0.0
-                self._b_rows.fill(ABSENT_B)
-            self._at, self._key = self._slots[rows], key
-        self._Ax[self._at] = qp.values
+        if self._scatter.moved(rows) and rows.shape[0] < self._b_rows.shape[0]:
+            self._Ax[self._slots] = 0.0
+            self._b_rows.fill(ABSENT_B)
+        self._Ax[self._scatter.at] = qp.values
         self._b_rows[rows] = qp.h
         np.copyto(self._b_ub, qp.ub)
         np.negative(qp.lb, out=self._b_lb)

@@ -30,6 +30,24 @@ def triu_flat(N: int) -> np.ndarray:
     return (4 * np.arange(N)[:, None] + [0, 1, 3]).reshape(-1)
 
 
+class Scatter:
+    """Where the present rows' values go in a workspace buffer: table (W, 4) the positions of
+    the 4 entries of each of the W rows it holds; `at` (m, 4) those of the rows at the places
+    of the last `moved` call, recomputed only when the places change."""
+
+    def __init__(self, table: np.ndarray) -> None:
+        self.table, self._key = table, None
+
+    def moved(self, place: np.ndarray) -> bool:
+        """Whether place (m,) (the rows' indices into table) differs from the last call's
+        (always on the first); if so, `at` = table[place]."""
+        key = place.tobytes()
+        if key == self._key:
+            return False
+        self._key, self.at = key, self.table[place]
+        return True
+
+
 def candidate_matrix(
     candidates: np.ndarray, n: int, below: sp.spmatrix
 ) -> tuple[sp.csc_matrix, np.ndarray]:

@@ -22,8 +22,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..model.problem import QP
-from .base import EPS, Backend, Option, Solution, Status, failed
+from .base import EPS, Backend, Option, Solution, Status, by_member, failed
 from .patterns import (
+    Scatter,
     Window,
     block_slots,
     candidate_matrix,
@@ -85,12 +86,12 @@ class PIQP(Backend):
 
         n = qp.n
         self._solver, self._candidates, self._n = None, qp.candidates, n
-        self._status = {getattr(piqp.Status, k): v for k, v in STATUS.items()}
+        self._status = by_member(piqp.Status, STATUS)
         if self.settings["sparse"]:
             self._P, self._triu = triu_blocks(qp.H_blocks), triu_flat(n // 2)
             self._G, self._slots = candidate_matrix(self._window.rows, n, sp.csc_matrix((0, n)))
             self._hu = np.empty(self._window.size)
-            self._key = None  # the window places G and h_u hold (bytes of place)
+            self._scatter = Scatter(self._slots)
         else:
             self._cols = 2 * qp.candidates[:, [0, 0, 1, 1]] + [0, 1, 0, 1]  # (R, 4) G columns
             self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
@@ -124,13 +125,11 @@ class PIQP(Backend):
 
     def _solve_sparse(self, qp: QP) -> Any:
         place = self._window.place
-        key = place.tobytes()
-        if key != self._key:  # new places: absent window rows get zero values, ABSENT_H
-            if place.shape[0] < self._hu.shape[0]:
-                self._G.data.fill(0.0)
-                self._hu.fill(ABSENT_H)
-            self._at, self._key = self._slots[place], key
-        self._G.data[self._at] = qp.values
+        # new places: absent window rows get zero values, ABSENT_H
+        if self._scatter.moved(place) and place.shape[0] < self._hu.shape[0]:
+            self._G.data.fill(0.0)
+            self._hu.fill(ABSENT_H)
+        self._G.data[self._scatter.at] = qp.values
         self._hu[place] = qp.h
         qp.H_blocks.take(self._triu, out=self._P.data)
         if self._solver is None:

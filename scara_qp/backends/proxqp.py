@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 
 from ..model.problem import QP
-from .base import EPS, WARM, Backend, Option, Solution, Status, failed
-from .patterns import Window, block_slots
+from .base import EPS, WARM, Backend, Option, Solution, Status, by_member, failed
+from .patterns import Scatter, Window, block_slots
 from .registry import register
 
 # Every proxsuite.proxqp.QPSolverOutput member (proxsuite 0.8), by name.
@@ -77,11 +77,10 @@ class ProxQP(Backend):
         self._C_flat = self._C.reshape(-1)
         cols = 2 * self._window.rows[:, [0, 0, 1, 1]] + [0, 1, 0, 1]
         self._flat = np.arange(R)[:, None] * n + cols  # (R, 4) positions in C.ravel()
-        self._flat_all = self._flat.reshape(-1)
         self._l = np.full(R, -INFINITY)
         self._u = np.empty(R)
         self._H, self._hslots = np.zeros((n, n)), block_slots(n // 2)
-        self._key = None  # the window places the buffers hold (bytes of place)
+        self._scatter = Scatter(self._flat)
         self._fill(qp)
         self._H.put(self._hslots, qp.H_blocks)
         solver = proxqp.dense.QP(n, 0, R, True)
@@ -98,8 +97,7 @@ class ProxQP(Backend):
             guess.WARM_START_WITH_PREVIOUS_RESULT if opt["warm_start"] else guess.NO_INITIAL_GUESS
         )
         solver.init(self._H, qp.f, None, None, self._C, self._l, self._u, qp.lb, qp.ub)
-        out = proxqp.QPSolverOutput
-        self._status = {getattr(out, k): v for k, v in STATUS.items() if hasattr(out, k)}
+        self._status = by_member(proxqp.QPSolverOutput, STATUS)
         self._gap_tol = 10 * (opt["eps"] or GAP_TOL)
         self._solver = solver
 
@@ -108,13 +106,10 @@ class ProxQP(Backend):
         kept while the rows' window places stay; when they change, the absent window rows are
         cleared (where there are any: m < W)."""
         place = self._window.place
-        key = place.tobytes()
-        if key != self._key:
-            if place.shape[0] < self._u.shape[0]:
-                self._C_flat[self._flat_all] = 0.0
-                self._u.fill(INFINITY)
-            self._at, self._key = self._flat[place], key
-        self._C_flat[self._at] = qp.values
+        if self._scatter.moved(place) and place.shape[0] < self._u.shape[0]:
+            self._C_flat[self._flat] = 0.0
+            self._u.fill(INFINITY)
+        self._C_flat[self._scatter.at] = qp.values
         self._u[place] = qp.h
 
     def _update(self, qp: QP) -> None:

@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..backends.kkt import _violation
 from ..core.jit import njit
 from ..model.clearance import links_crossed
 from ..model.problem import Builder, _scaled_rows, _setup
@@ -104,18 +105,15 @@ def barrier_slack(trace: Trace) -> np.ndarray:
 def _paper_violations(params, table, pairs, reach, feat, q, t, dq, steps, rows_f, rows_i, v):
     """v[s] = max((G dq - h)+) over the rows the builder (its arrays) emits at step k = steps[s]
     (q[k] (N, 2) [rad], t[k] [s]) for the applied command dq[k] (2N,): the compiled loop's build
-    (_setup, _scaled_rows), one step at a time, without a QP object per step."""
+    (_setup, _scaled_rows) and the rows' part of kkt._violation (no box), one step at a time,
+    without a QP object per step."""
+    free = np.full(dq.shape[1], np.inf)
     for s in range(steps.shape[0]):
         k = steps[s]
         P, J, H, f, limits, out = _setup(params, table, reach, q[k], t[k], rows_f, rows_i)
         m = _scaled_rows(params, P, J, H, pairs, feat, limits, out, rows_f, rows_i)
-        worst = 0.0
-        for r in range(m):
-            g = 0.0
-            for c in range(4):
-                g += rows_f[r, c] * dq[k, rows_i[r, c]]
-            worst = max(worst, g - rows_f[r, 4])
-        v[s] = worst
+        rows = rows_i[:m, :4], rows_f[:m, :4], rows_f[:m, 4]
+        v[s] = _violation(*rows, -free, free, dq[k], 0.0)[0]
 
 
 def solution_quality(trace: Trace) -> dict[str, float]:
